@@ -1,0 +1,3 @@
+from chelonia.cli import main
+
+main()

@@ -1,0 +1,165 @@
+"""The SQLite ledger: designs, artifacts, runs, iterations, rollouts and evaluations.
+
+One database, $CHELONIA_HOME/chelonia.sqlite, in WAL mode with a busy timeout so several
+processes can write at once. Transactions are short: every rollout is its own commit.
+"""
+from __future__ import annotations
+
+import json
+import os
+import socket
+import sqlite3
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator
+
+from chelonia.errors import UserError
+
+SCHEMA = 1
+DB_NAME = "chelonia.sqlite"
+
+DDL = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS designs (
+    tag TEXT PRIMARY KEY, body_tag TEXT NOT NULL, label TEXT NOT NULL, parent TEXT,
+    spec TEXT NOT NULL, fin TEXT NOT NULL, folder TEXT NOT NULL, created REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS artifacts (
+    tag TEXT NOT NULL, path TEXT NOT NULL, sha256 TEXT NOT NULL, PRIMARY KEY (tag, path));
+CREATE TABLE IF NOT EXISTS runs (
+    id TEXT PRIMARY KEY, tag TEXT NOT NULL, env TEXT NOT NULL, algo TEXT NOT NULL, config TEXT NOT NULL,
+    seed INTEGER NOT NULL, status TEXT NOT NULL, iterations INTEGER NOT NULL, rollouts INTEGER NOT NULL,
+    pid INTEGER, host TEXT, created REAL NOT NULL, updated REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS iterations (
+    run TEXT NOT NULL, k INTEGER NOT NULL, mean_theta TEXT NOT NULL, mean_reward REAL,
+    mean_valid INTEGER NOT NULL, best_reward REAL, state TEXT NOT NULL, rng TEXT NOT NULL,
+    created REAL NOT NULL, PRIMARY KEY (run, k));
+CREATE TABLE IF NOT EXISTS rollouts (
+    run TEXT NOT NULL, k INTEGER NOT NULL, n INTEGER NOT NULL, kind TEXT NOT NULL, theta TEXT NOT NULL,
+    q_digest TEXT NOT NULL, reward REAL, valid INTEGER NOT NULL, reason TEXT, info TEXT,
+    created REAL NOT NULL, PRIMARY KEY (run, k, n));
+CREATE TABLE IF NOT EXISTS evaluations (
+    id TEXT PRIMARY KEY, run TEXT NOT NULL, env TEXT NOT NULL, repeats INTEGER NOT NULL,
+    status TEXT NOT NULL, created REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS eval_results (
+    eval TEXT NOT NULL, k INTEGER NOT NULL, r INTEGER NOT NULL, reward REAL, valid INTEGER NOT NULL,
+    reason TEXT, PRIMARY KEY (eval, k, r));
+CREATE INDEX IF NOT EXISTS runs_tag ON runs (tag);
+"""
+
+
+@dataclass(frozen=True)
+class DesignRow:
+    tag: str
+    body_tag: str
+    label: str
+    parent: str | None
+    spec: dict[str, Any]
+    fin: str
+    folder: str
+    created: float
+
+
+class Ledger:
+    """A connection to the ledger of one home folder."""
+
+    def __init__(self, home: Path):
+        self.home = Path(home)
+        self.path = self.home / DB_NAME
+        try:
+            self.home.mkdir(parents=True, exist_ok=True)
+            self.db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+            self.db.execute("PRAGMA busy_timeout = 30000")
+            self.db.execute("PRAGMA journal_mode = WAL")
+            self.db.execute("PRAGMA synchronous = NORMAL")
+            self._migrate()
+        except sqlite3.OperationalError as e:
+            raise UserError(f"ledger {self.path}: cannot open ({e})") from None
+        self.db.row_factory = sqlite3.Row
+
+    def _migrate(self) -> None:
+        have = self.db.execute("SELECT name FROM sqlite_master WHERE type='table' AND name='meta'").fetchone()
+        if have:
+            row = self.db.execute("SELECT value FROM meta WHERE key='schema'").fetchone()
+            version = int(row[0]) if row else SCHEMA
+            if version > SCHEMA:
+                raise UserError(f"ledger {self.path} has schema {version}, newer than this chelonia reads "
+                                f"({SCHEMA}); upgrade chelonia")
+        with self.transaction():
+            for stmt in DDL.strip().split(";"):
+                if stmt.strip():
+                    self.db.execute(stmt)
+            self.db.execute("INSERT OR IGNORE INTO meta VALUES ('schema', ?)", (str(SCHEMA),))
+
+    def close(self) -> None:
+        self.db.close()
+
+    def __enter__(self) -> "Ledger":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    class _Tx:
+        def __init__(self, db: sqlite3.Connection):
+            self.db = db
+
+        def __enter__(self):
+            self.db.execute("BEGIN IMMEDIATE")
+            return self.db
+
+        def __exit__(self, kind, value, tb):
+            self.db.execute("COMMIT" if kind is None else "ROLLBACK")
+
+    def transaction(self) -> "_Tx":
+        """A short write transaction (BEGIN IMMEDIATE ... COMMIT)."""
+        return Ledger._Tx(self.db)
+
+    # designs --------------------------------------------------------------------------------------
+    def add_design(self, tag: str, body_tag: str, label: str, parent: str | None, spec: dict, fin: str,
+                   folder: str, artifacts: dict[str, str]) -> None:
+        with self.transaction() as db:
+            db.execute("INSERT OR REPLACE INTO designs VALUES (?,?,?,?,?,?,?, COALESCE("
+                       "(SELECT created FROM designs WHERE tag=?), ?))",
+                       (tag, body_tag, label, parent, json.dumps(spec, sort_keys=True), fin, folder, tag,
+                        time.time()))
+            db.execute("DELETE FROM artifacts WHERE tag=?", (tag,))
+            db.executemany("INSERT INTO artifacts VALUES (?,?,?)", [(tag, p, h) for p, h in artifacts.items()])
+
+    def _design(self, row: sqlite3.Row) -> DesignRow:
+        return DesignRow(row["tag"], row["body_tag"], row["label"], row["parent"], json.loads(row["spec"]),
+                         row["fin"], row["folder"], row["created"])
+
+    def designs(self) -> list[DesignRow]:
+        return [self._design(r) for r in self.db.execute("SELECT * FROM designs ORDER BY created, tag")]
+
+    def design(self, tag: str) -> DesignRow:
+        """The design with this tag or unique tag prefix (>= 4 characters); UserError otherwise."""
+        rows = self.db.execute("SELECT * FROM designs WHERE tag LIKE ? ORDER BY tag", (tag + "%",)).fetchall() \
+            if len(tag) >= 4 else []
+        exact = [r for r in rows if r["tag"] == tag]
+        if exact:
+            return self._design(exact[0])
+        if len(rows) == 1:
+            return self._design(rows[0])
+        if len(rows) > 1:
+            raise UserError(f"design {tag!r} is ambiguous: {', '.join(r['tag'] for r in rows[:5])}")
+        raise UserError(f"design {tag!r} not found in {self.path} (see `chelonia design list`)")
+
+    def artifacts(self, tag: str) -> dict[str, str]:
+        return {r["path"]: r["sha256"] for r in self.db.execute(
+            "SELECT path, sha256 FROM artifacts WHERE tag=? ORDER BY path", (tag,))}
+
+    def same_body(self, body_tag: str, exclude: str) -> str | None:
+        row = self.db.execute("SELECT tag FROM designs WHERE body_tag=? AND tag<>? ORDER BY created DESC LIMIT 1",
+                              (body_tag, exclude)).fetchone()
+        return row["tag"] if row else None
+
+
+def host_pid() -> tuple[str, int]:
+    return socket.gethostname(), os.getpid()
+
+
+def rows(cursor) -> Iterator[dict[str, Any]]:
+    for r in cursor:
+        yield dict(r)

@@ -1,0 +1,1 @@
+"""Fin outlines: the A–D library, parametric fin families, traced outlines and the fin mount."""

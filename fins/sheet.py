@@ -1,0 +1,34 @@
+"""The fin pair as its own five-layer laminate: the same stack, jig holes and release cut as the body."""
+from __future__ import annotations
+
+from laminate.features import Circle, Label, holes
+from laminate.geometry import Laminate
+from laminate.materials import Stack
+from laminate.sheet import Part, Sheet, SheetRules, layout
+
+from fins import mount
+from fins.outline import FinOutline
+
+
+def rivet_holes() -> tuple[Circle, ...]:
+    return tuple(Circle(x, y, mount.RIVET_HOLE_MM) for x, y in mount.RIVETS)
+
+
+def fin_part(outline: FinOutline, stack: Stack, name: str, label: str) -> Part:
+    """One fin: every layer of the stack in the outline, with the mount's rivet holes."""
+    circles = rivet_holes()
+    material = Laminate.uniform(stack, outline.polygon) - holes(stack, circles)
+    cx, cy = outline.centroid_mm
+    text = Label(round(max(cx, mount.PAD_END_X_MM + 8.0), 3), round(cy, 3), 3.5, label)
+    return Part(name, material, circles, (), (text,))
+
+
+def fin_pair_parts(outline: FinOutline, stack: Stack, letter: str) -> list[Part]:
+    """Left and right fin; the right one is the mirror image, so the etched face is outboard on both."""
+    left = fin_part(outline, stack, "fin-left", f"{letter} L")
+    right = fin_part(FinOutline(outline.name, outline.points * [1.0, -1.0]), stack, "fin-right", f"{letter} R")
+    return [left, right]
+
+
+def fin_sheet(outline: FinOutline, stack: Stack, rules: SheetRules, letter: str) -> Sheet:
+    return layout("fins", stack, fin_pair_parts(outline, stack, letter), rules)

@@ -1,0 +1,77 @@
+"""Render a sheet to its files: one first-pass DXF per layer, the release DXF and an SVG preview,
+with the manufacturability checks and the cut effort of each file."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from laminate.checks import CheckResult, run_checks
+from laminate.dxf import dxf_bytes
+from laminate.passes import plan_passes
+from laminate.paths import CutPath, first_pass_paths, release_paths
+from laminate.sheet import Sheet
+from laminate.svg import sheet_svg
+
+
+@dataclass(frozen=True)
+class CutEffort:
+    file: str
+    contours: int
+    length_mm: float
+    speed_mm_s: float
+    seconds: float
+
+
+@dataclass(frozen=True, eq=False)
+class SheetRender:
+    sheet: Sheet
+    files: dict[str, bytes]  # file name -> bytes
+    paths: dict[str, list[CutPath]]  # DXF file name -> its paths
+    checks: list[CheckResult]
+    effort: list[CutEffort]
+
+    @property
+    def ok(self) -> bool:
+        return all(c.ok for c in self.checks)
+
+    def failures(self) -> list[CheckResult]:
+        return [c for c in self.checks if not c.ok]
+
+
+def effort(name: str, paths: list[CutPath], speed_mm_s: float, pierce_s: float) -> CutEffort:
+    """Laser time estimate: cut length / speed + a fixed overhead per contour."""
+    cuts = [p for p in paths if p.kind != "ETCH"]
+    length = sum(p.length_mm for p in cuts)
+    return CutEffort(name, len(cuts), length, speed_mm_s, length / speed_mm_s + pierce_s * len(cuts))
+
+
+def render_sheet(sheet: Sheet, kerf_mm: float, min_ligament_mm: float, bed_mm: tuple[float, float],
+                 title: str, write: bool = True) -> SheetRender:
+    """Paths, checks and effort of a sheet; with `write`, also the bytes of its files."""
+    stack = sheet.stack
+    passes = plan_passes(sheet, kerf_mm)
+    x0, y0, x1, y1 = sheet.outline.bounds
+    extents = (x0, y0, x1, y1)
+    top = len(stack) - 1
+    labels = tuple(t for p in sheet.parts for t in p.labels)
+    paths: dict[str, list[CutPath]] = {}
+    files: dict[str, bytes] = {}
+    efforts = []
+    layer_paths = []
+    for i, material in enumerate(stack.layers):
+        name = f"pass1-{stack.file_stem(i)}.dxf"
+        ps = first_pass_paths(passes, i, kerf_mm)
+        layer_paths.append(ps)
+        paths[name] = ps
+        if write:
+            files[name] = dxf_bytes(ps, labels if i == top else (), extents)
+        efforts.append(effort(name, ps, material.cut_speed_mm_s, stack.pierce_s))
+    release = release_paths(passes, kerf_mm)
+    paths["pass2-release.dxf"] = release
+    if write:
+        files["pass2-release.dxf"] = dxf_bytes(release, (), extents)
+    efforts.append(effort("pass2-release.dxf", [p for p in release if p.kind == "RELEASE"],
+                          stack.release_speed_mm_s, stack.pierce_s))
+    if write:
+        files["preview.svg"] = sheet_svg(sheet, layer_paths, release, title).encode("utf-8")
+    checks = run_checks(passes, paths, min_ligament_mm, bed_mm)
+    return SheetRender(sheet, files, paths, checks, efforts)

@@ -1,0 +1,193 @@
+"""Named fabrication steps: small pure functions, units in their signatures."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely import affinity
+from shapely.geometry import LineString, Point, Polygon, box
+from shapely.geometry.polygon import orient
+from shapely.geometry.base import BaseGeometry
+
+from laminate.geometry import EMPTY, MITRE, ROUND, BufferStyle, Laminate, clean, polygons
+from laminate.materials import Stack
+
+CIRCLE_SEGMENTS = 64  # polygon resolution of round holes for geometry checks (DXF keeps true circles)
+
+
+@dataclass(frozen=True)
+class Circle:
+    """A round through-hole, exported as a true DXF CIRCLE."""
+
+    x: float
+    y: float
+    d: float
+
+    def polygon(self, segments: int = CIRCLE_SEGMENTS) -> Polygon:
+        return Point(self.x, self.y).buffer(self.d / 2.0, quad_segs=segments // 4)
+
+    def moved(self, dx: float, dy: float) -> "Circle":
+        return Circle(self.x + dx, self.y + dy, self.d)
+
+    def mirrored(self) -> "Circle":
+        return Circle(self.x, -self.y, self.d)
+
+
+@dataclass(frozen=True)
+class Hinge:
+    """A flexure hinge: rigid and adhesive removed along the bend line a-b, polyester kept whole."""
+
+    a: tuple[float, float]
+    b: tuple[float, float]
+    width_mm: float
+    fold_deg: float  # the fold angle it is made for (0 = flat, 90 = right angle)
+    label: str
+
+    def strip(self) -> Polygon:
+        return LineString([self.a, self.b]).buffer(self.width_mm / 2.0, cap_style="flat")
+
+    def moved(self, dx: float, dy: float) -> "Hinge":
+        return Hinge((self.a[0] + dx, self.a[1] + dy), (self.b[0] + dx, self.b[1] + dy),
+                     self.width_mm, self.fold_deg, self.label)
+
+    def mirrored(self) -> "Hinge":
+        return Hinge((self.a[0], -self.a[1]), (self.b[0], -self.b[1]), self.width_mm, self.fold_deg,
+                     self.label)
+
+
+@dataclass(frozen=True)
+class Label:
+    """Text etched on the top layer."""
+
+    x: float
+    y: float
+    height_mm: float
+    text: str
+
+    def moved(self, dx: float, dy: float) -> "Label":
+        return Label(self.x + dx, self.y + dy, self.height_mm, self.text)
+
+
+def plain_hinge_width(fold_deg: float, rigid_mm: float) -> float:
+    """Smallest gap so the rigid faces meet, not collide, when folded: t / tan((180° - θ)/2)."""
+    if fold_deg <= 0.0:
+        return 0.0
+    return rigid_mm / math.tan(math.radians((180.0 - fold_deg) / 2.0))
+
+
+def flexure_hinge(stack: Stack, a: tuple[float, float], b: tuple[float, float], width_mm: float,
+                  fold_deg: float = 90.0, label: str = "hinge") -> tuple[Laminate, Hinge]:
+    """The material a hinge removes (rigid and adhesive layers along a-b) and its record."""
+    hinge = Hinge(a, b, width_mm, fold_deg, label)
+    return Laminate.on(stack, hinge.strip(), ("rigid", "adhesive")), hinge
+
+
+def mounting_holes(pattern: tuple[tuple[float, float], ...], diameter_mm: float,
+                   at: tuple[float, float] = (0.0, 0.0), angle_deg: float = 0.0,
+                   mirror: bool = False) -> tuple[Circle, ...]:
+    """A hole pattern (servo case, horn link, rivets) rotated by angle_deg and moved to `at`."""
+    c, s = math.cos(math.radians(angle_deg)), math.sin(math.radians(angle_deg))
+    out = []
+    for x, y in pattern:
+        if mirror:
+            y = -y
+        out.append(Circle(round(at[0] + c * x - s * y, 9), round(at[1] + s * x + c * y, 9), diameter_mm))
+    return tuple(out)
+
+
+def holes(stack: Stack, circles: tuple[Circle, ...]) -> Laminate:
+    """Through-holes on every layer."""
+    if not circles:
+        return Laminate.empty(stack)
+    return Laminate.uniform(stack, shapely.union_all([c.polygon() for c in circles]))
+
+
+def jig_holes(sheet: Polygon, diameter_mm: float = 5.0, inset_mm: float = 7.5) -> tuple[Circle, ...]:
+    """Alignment holes for the jig pins: one per corner and a keying hole near the lower-left one
+    on the bottom edge, so a sheet placed rotated or flipped does not fit the pins."""
+    x0, y0, x1, y1 = sheet.bounds
+    corners = [(x0 + inset_mm, y0 + inset_mm), (x1 - inset_mm, y0 + inset_mm),
+               (x1 - inset_mm, y1 - inset_mm), (x0 + inset_mm, y1 - inset_mm)]
+    key = (x0 + inset_mm + max(3.0 * diameter_mm, 0.25 * (x1 - x0 - 2 * inset_mm)), y0 + inset_mm)
+    return tuple(Circle(round(x, 6), round(y, 6), diameter_mm) for x, y in corners + [key])
+
+
+def supports(outline: BaseGeometry, frame: BaseGeometry, gap_mm: float, width_mm: float,
+             count: int = 4) -> BaseGeometry:
+    """Bridges of `width_mm` across the gap that hold each part in the web `frame` until the
+    release cut: `count` per part (more on long outlines, one per 150 mm), evenly spaced along
+    the outline, each square to it. A bridge that would sit on a corner, not reach the web (in a
+    notch of the outline) or cross the part is slid along the outline to the next place that works."""
+    out = []
+    for poly in polygons(outline):
+        ring = orient(poly, sign=1.0).exterior
+        pts = np.asarray(ring.coords)[:-1]
+        n = max(count, int(ring.length // 150.0))
+        start = ring.project(Point(pts[int(np.argmin(pts[:, 0]))])) + ring.length / (2 * n)
+        wanted = [(start + k * ring.length / n) % ring.length for k in range(n)]
+        chosen: list[float] = []
+        for d0 in wanted:
+            for k in range(0, 40):
+                d = (d0 + (k // 2 + 1) * (1 if k % 2 else -1) * 1.5 * (k > 0)) % ring.length
+                bar = _bridge(ring, d, gap_mm, width_mm)
+                outside = polygons(bar.difference(poly)) if bar is not None else []
+                if len(outside) == 1 and outside[0].intersects(frame) and \
+                        bar.intersection(poly).area < width_mm * 0.6 and \
+                        all(abs(d - c) > 3 * width_mm for c in chosen):
+                    chosen.append(d)
+                    out.append(bar)
+                    break
+    return clean(shapely.union_all(out)) if out else EMPTY
+
+
+def _bridge(ring, d: float, gap_mm: float, width_mm: float) -> Polygon | None:
+    """A bar square to the ring at arc length d, from 0.5 mm inside to 0.5 mm past the gap."""
+    p = ring.interpolate(d)
+    q = ring.interpolate((d + 0.5) % ring.length)
+    r = ring.interpolate((d - 0.5) % ring.length)
+    tx, ty = q.x - r.x, q.y - r.y
+    n = math.hypot(tx, ty)
+    if n < 0.9:  # a sharp corner: no well-defined normal here
+        return None
+    nx, ny = ty / n, -tx / n  # outward normal of a CCW ring
+    bar = LineString([(p.x - nx * 0.5, p.y - ny * 0.5), (p.x + nx * (gap_mm + 0.5), p.y + ny * (gap_mm + 0.5))])
+    return bar.buffer(width_mm / 2.0, cap_style="flat")
+
+
+def web(sheet: Polygon, keepout: BaseGeometry, gap_mm: float, style: BufferStyle = MITRE) -> BaseGeometry:
+    """The scrap frame that holds the parts during the first pass: the sheet minus the keep-out
+    dilated by the gap."""
+    return clean(sheet.difference(style.buffer(keepout, gap_mm)))
+
+
+def release_cut(device: BaseGeometry, kerf_mm: float, style: BufferStyle = ROUND) -> BaseGeometry:
+    """The ring the second pass burns through the whole laminate: (device ⊕ kerf) − device."""
+    width = max(kerf_mm, 1e-3)
+    return clean(style.buffer(device, width).difference(device))
+
+
+def sheet_outline(width_mm: float, height_mm: float) -> Polygon:
+    return box(0.0, 0.0, width_mm, height_mm)
+
+
+def rounded_rect(x0: float, y0: float, x1: float, y1: float, r: float) -> Polygon:
+    """An axis-aligned rectangle with corner radius r."""
+    if r <= 0:
+        return box(x0, y0, x1, y1)
+    return box(x0 + r, y0 + r, x1 - r, y1 - r).buffer(r, quad_segs=8)
+
+
+def stadium(a: tuple[float, float], b: tuple[float, float], r: float) -> Polygon:
+    """The set of points within r of the segment a-b."""
+    return LineString([a, b]).buffer(r, quad_segs=16)
+
+
+def mirror_geom(g: BaseGeometry) -> BaseGeometry:
+    return affinity.scale(g, 1.0, -1.0, origin=(0.0, 0.0))
+
+
+__all__ = ["Circle", "Hinge", "Label", "flexure_hinge", "mounting_holes", "holes", "jig_holes",
+           "supports", "web", "release_cut", "plain_hinge_width", "sheet_outline", "rounded_rect",
+           "stadium", "mirror_geom"]

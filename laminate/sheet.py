@@ -1,0 +1,105 @@
+"""Parts and the sheets they are cut from: placement on a sheet, jig holes."""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from functools import cached_property
+
+from shapely import union_all
+from shapely.geometry import Polygon
+from shapely.geometry.polygon import orient
+from shapely.geometry.base import BaseGeometry
+
+from laminate.features import Circle, Hinge, Label, jig_holes, sheet_outline
+from laminate.geometry import Laminate, polygons
+from laminate.materials import Stack
+
+
+@dataclass(frozen=True, eq=False)
+class Part:
+    """One device: its material per layer (holes and hinge gaps already removed), its round holes,
+    hinges and etched labels."""
+
+    name: str
+    laminate: Laminate
+    circles: tuple[Circle, ...] = ()
+    hinges: tuple[Hinge, ...] = ()
+    labels: tuple[Label, ...] = ()
+
+    @cached_property
+    def outline(self) -> Polygon:
+        """The part's outer boundary without its holes: what the release cut follows."""
+        shapes = polygons(self.laminate.footprint())
+        if len(shapes) != 1:
+            raise ValueError(f"part {self.name!r} is {len(shapes)} separate pieces, not one")
+        return orient(Polygon(shapes[0].exterior), sign=1.0)
+
+    def moved(self, dx: float, dy: float) -> "Part":
+        return Part(self.name, self.laminate.translate(dx, dy), tuple(c.moved(dx, dy) for c in self.circles),
+                    tuple(h.moved(dx, dy) for h in self.hinges), tuple(t.moved(dx, dy) for t in self.labels))
+
+    def mirrored(self, name: str) -> "Part":
+        """The mirror image across the x axis (y -> -y); labels keep reading left to right."""
+        return Part(name, self.laminate.mirror_y(), tuple(c.mirrored() for c in self.circles),
+                    tuple(h.mirrored() for h in self.hinges),
+                    tuple(replace(t, y=-t.y) for t in self.labels))
+
+
+@dataclass(frozen=True, eq=False)
+class Sheet:
+    """Parts placed on one sheet of the stack, with the sheet's jig holes."""
+
+    name: str
+    stack: Stack
+    outline: Polygon
+    parts: tuple[Part, ...]
+    jig: tuple[Circle, ...]
+    gap_mm: float
+    support_width_mm: float
+
+    @property
+    def size_mm(self) -> tuple[float, float]:
+        x0, y0, x1, y1 = self.outline.bounds
+        return (x1 - x0, y1 - y0)
+
+    @cached_property
+    def keepout(self) -> BaseGeometry:
+        return union_all([p.outline for p in self.parts])
+
+
+@dataclass(frozen=True)
+class SheetRules:
+    """How parts are placed: the gap the first pass clears around each part, the support bridges,
+    the spacing between parts, the margin to the sheet edge and the jig holes in that margin."""
+
+    gap_mm: float = 1.5
+    support_width_mm: float = 1.0
+    spacing_mm: float = 6.0
+    margin_mm: float = 15.0
+    jig_hole_mm: float = 5.0
+    jig_inset_mm: float = 7.5
+    max_width_mm: float = 600.0
+
+
+def layout(name: str, stack: Stack, parts: list[Part], rules: SheetRules) -> Sheet:
+    """Place parts in rows, in the order given (shelf packing), and size the sheet around them."""
+    placed: list[Part] = []
+    pad = rules.gap_mm + rules.spacing_mm / 2.0
+    limit = rules.max_width_mm - 2 * rules.margin_mm
+    x = y = row_h = 0.0
+    for part in parts:
+        x0, y0, x1, y1 = part.outline.bounds
+        w, h = x1 - x0 + 2 * pad, y1 - y0 + 2 * pad
+        if x > 0 and x + w > limit:
+            x, y, row_h = 0.0, y + row_h, 0.0
+        placed.append(part.moved(rules.margin_mm + x + pad - x0, rules.margin_mm + y + pad - y0))
+        x += w
+        row_h = max(row_h, h)
+    width = max(p.outline.bounds[2] for p in placed) + pad + rules.margin_mm
+    height = max(p.outline.bounds[3] for p in placed) + pad + rules.margin_mm
+    outline = sheet_outline(round(width, 3), round(height, 3))
+    return Sheet(name, stack, outline, tuple(placed),
+                 jig_holes(outline, rules.jig_hole_mm, rules.jig_inset_mm),
+                 rules.gap_mm, rules.support_width_mm)
+
+
+__all__ = ["Part", "Sheet", "SheetRules", "layout"]

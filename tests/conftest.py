@@ -1,0 +1,53 @@
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def require_tool(name: str) -> str:
+    """The path of an external program the test uses as a real client. Missing: skip with a reason
+    locally, fail in CI (CHELONIA_REQUIRE_TOOLS=1, set by .ci/run)."""
+    path = shutil.which(name)
+    if path is None:
+        if os.environ.get("CHELONIA_REQUIRE_TOOLS") == "1":
+            pytest.fail(f"{name} is required here (CHELONIA_REQUIRE_TOOLS=1) but not installed")
+        pytest.skip(f"{name} not installed (CI installs it; see .ci/run)")
+    return path
+
+
+def run_cli(*args: str, home: Path, check: bool = False, timeout: float = 600, env: dict | None = None):
+    """Run the real `chelonia` command in a subprocess."""
+    full_env = {**os.environ, "CHELONIA_HOME": str(home), **(env or {})}
+    proc = subprocess.run([sys.executable, "-m", "chelonia", *args], capture_output=True, text=True,
+                          env=full_env, timeout=timeout, cwd=ROOT)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"chelonia {' '.join(args)} exited {proc.returncode}: {proc.stderr}")
+    return proc
+
+
+@pytest.fixture
+def home(tmp_path: Path) -> Path:
+    h = tmp_path / "home"
+    h.mkdir()
+    return h
+
+
+@pytest.fixture(scope="session")
+def default_design():
+    from chelonia.design import CrawlerDesign
+
+    return CrawlerDesign()
+
+
+@pytest.fixture(scope="session")
+def default_files(default_design):
+    """Every artifact of the default design, rendered once per test session."""
+    from chelonia.render import render_files
+
+    files, summary = render_files(default_design)
+    return files, summary

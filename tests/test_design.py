@@ -1,0 +1,81 @@
+"""Design spec, tags and the cross-field rules."""
+import json
+
+import pytest
+
+from chelonia.design import CrawlerDesign
+from chelonia.errors import DesignError
+
+DEFAULT_TAG = "fa9958e9495c"  # the default design; changes only with the spec or its defaults
+
+
+def test_default_tag_is_stable():
+    assert CrawlerDesign().tag == DEFAULT_TAG
+
+
+def test_tag_ignores_label_and_parent_and_float_noise():
+    a = CrawlerDesign()
+    b = CrawlerDesign().with_label("my turtle", "abcdef123456")
+    c = CrawlerDesign().with_updates({"body.width_mm": "130.0000001"})
+    assert a.tag == b.tag == c.tag
+    assert CrawlerDesign().with_updates({"body.width_mm": "130.001"}).tag != a.tag
+
+
+def test_canonical_form_is_sorted_json_without_label():
+    d = CrawlerDesign().with_label("x")
+    text = d.canonical()
+    data = json.loads(text)
+    assert list(data) == sorted(data) and "label" not in text and "parent" not in data
+    assert json.dumps(data, sort_keys=True, separators=(",", ":")) == text
+
+
+def test_json_round_trip_keeps_tag_label_parent():
+    d = CrawlerDesign().with_updates({"fin.shape": "ellipse"}).with_label("e", "0123456789ab")
+    back = CrawlerDesign.from_json(json.loads(json.dumps(d.to_json())))
+    assert (back.tag, back.label, back.parent) == (d.tag, "e", "0123456789ab")
+
+
+def test_only_fin_changes_keep_the_body_tag():
+    a, b = CrawlerDesign(), CrawlerDesign().with_fin("rectangle")
+    assert a.tag != b.tag and a.body_tag == b.body_tag
+    assert CrawlerDesign().with_updates({"body.width_mm": "140"}).body_tag != a.body_tag
+
+
+def test_diff_lists_changed_parameters():
+    a = CrawlerDesign()
+    b = a.with_updates({"body.width_mm": "140", "fin.shape": "natator"})
+    assert a.diff(b) == [("body.width_mm", 130.0, 140.0), ("fin.shape", "caretta", "natator")]
+
+
+@pytest.mark.parametrize("sets,field", [
+    ({"hinge.width_mm": "0.2", "cut.kerf_mm": "0.1"}, "hinge.width_mm"),  # hinge narrower than 2 kerf
+    ({"hinge.width_mm": "0.9"}, "hinge.width_mm"),  # too narrow for a 90° fold of 1.05 mm
+    ({"arm.length_mm": "30"}, "arm.length_mm"),  # the limb hits the body
+    ({"body.width_mm": "82"}, "body.width_mm"),  # too small for two servos
+    ({"fin.span_ratio": "0.25"}, "fin.span_ratio"),  # fin too short for its mount
+    ({"stack.rigid_mm": "2.0", "hinge.width_mm": "3"}, "stack.rigid_mm"),  # too thick for the rivets
+    ({"payload.bay_length_mm": "140"}, "payload.bay_length_mm"),  # bay does not fit
+    ({"body.tail_length_mm": "150"}, "body.tail_length_mm"),  # no plate left
+    ({"cut.margin_mm": "8", "cut.jig_hole_mm": "6"}, "cut.margin_mm"),  # no room for jig holes
+])
+def test_inconsistent_parameters_name_the_field(sets, field):
+    with pytest.raises(DesignError) as e:
+        CrawlerDesign().with_updates(sets)
+    assert str(e.value).startswith(field), str(e.value)
+    assert "must be" in str(e.value) or "too small" in str(e.value)
+
+
+def test_collision_message_gives_the_shortest_working_arm():
+    with pytest.raises(DesignError) as e:
+        CrawlerDesign().with_updates({"arm.length_mm": "30"})
+    need = float(str(e.value).split(">= ")[1].split(" mm")[0])
+    CrawlerDesign().with_updates({"arm.length_mm": str(need)})  # accepted
+    with pytest.raises(DesignError):
+        CrawlerDesign().with_updates({"arm.length_mm": str(need - 1)})
+
+
+def test_every_servo_profile_gives_a_design():
+    for profile, arm in (("xl320", 60), ("ax12a", 110), ("sg90", 60)):
+        d = CrawlerDesign().with_updates({"servo.profile": profile, "arm.length_mm": str(arm)})
+        m = d.morphology()
+        assert m.mass_kg > 0
