@@ -21,6 +21,7 @@ from chelonia.errors import DesignError
 from chelonia.params import param, parse_value, section_fields, validate_section
 from fins import family, mount
 from fins.outline import FinOutline
+from hardware.links import link_pattern
 from laminate.features import plain_hinge_width
 from laminate.materials import Stack, five_layer
 
@@ -372,6 +373,11 @@ def _check_consistency(d: CrawlerDesign) -> None:
                           f"body.shoulder_x_mm forward")
     if p.bay.intersects(p.servo_left) or p.bay.intersects(p.servo_right):
         raise DesignError(f"payload.bay_width_mm = {d.payload.bay_width_mm:g}: the bay overlaps the base servos")
+    link = link_pattern(servo)
+    need_w = 2 * (abs(link.index[1]) + link.index_hole_mm / 2.0 + h.width_mm / 2.0 + h.min_ligament_mm)
+    if a.width_mm < need_w - 1e-9:
+        raise DesignError(f"arm.width_mm = {a.width_mm:g}: the link's index hole would reach the wall hinges; "
+                          f"must be >= {math.ceil(need_w * 10) / 10:g} mm")
     hit = planview.collision_angle(d)
     if hit is not None:
         raise DesignError(f"arm.length_mm = {a.length_mm:g}: at base angle {hit:+.0f}° the fin servo or fin "
