@@ -1,0 +1,33 @@
+"""Periodic policies and the paper's basis."""
+import numpy as np
+import pytest
+
+from learning.policy import PeriodicPolicy, basis_matrix
+
+
+def test_paper_basis_values_and_rank():
+    phi = basis_matrix(20, 10)
+    t, j = 3, 4
+    assert phi[j, t] == pytest.approx(np.sin(np.radians(720 * t / 20 + 360 * j / 10)))
+    assert np.linalg.matrix_rank(phi) == 2  # phase-shifted sines of one frequency span {sin, cos}
+    assert np.allclose(np.sum(phi**2, axis=0), 5.0)  # s_t = J/2 for J >= 3
+
+
+def test_richer_bases_have_full_rank():
+    assert np.linalg.matrix_rank(basis_matrix(20, 6, "harmonics")) == 6
+    h = basis_matrix(20, 5, "harmonics+offset")
+    assert np.allclose(h[0], 1.0) and np.linalg.matrix_rank(h) == 5
+    with pytest.raises(ValueError, match="basis"):
+        basis_matrix(20, 4, "wavelets")
+
+
+def test_trajectories_add_neutral_and_clip_to_limits():
+    pol = PeriodicPolicy(neutral=(0.1, 0.1, 0.0, 0.0), limits=((-0.5, 0.5),) * 4)
+    theta = np.zeros((2, 4, 10))
+    theta[1, 0, 0] = 10.0  # a huge amplitude on joint 0
+    q = pol.trajectories(theta)
+    assert q.shape == (2, 20, 4)
+    assert np.allclose(q[0, :, 0], 0.1) and np.allclose(q[0, :, 2], 0.0)
+    assert q[1, :, 0].max() == 0.5 and q[1, :, 0].min() == -0.5
+    with pytest.raises(ValueError, match="theta"):
+        pol.trajectories(np.zeros((2, 3, 10)))
