@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from shapely.geometry import box
+
 from chelonia import plan as planview
 from chelonia.errors import DesignError
 from chelonia.params import param, parse_value, section_fields, validate_section
@@ -338,8 +340,8 @@ def _check_consistency(d: CrawlerDesign) -> None:
                           f"so the gap survives the kerf")
     need = plain_hinge_width(90.0, d.stack.rigid_mm + d.stack.adhesive_mm)
     if h.width_mm < need - 1e-9:
-        raise DesignError(f"hinge.width_mm = {h.width_mm:g}: the 90° wall folds need >= {need:.2f} mm "
-                          f"for {d.stack.rigid_mm + d.stack.adhesive_mm:g} mm of board and adhesive")
+        raise DesignError(f"hinge.width_mm = {h.width_mm:g}: must be >= {need:.2f} mm so the 90° wall folds "
+                          f"close over {d.stack.rigid_mm + d.stack.adhesive_mm:g} mm of board and adhesive")
     if c.gap_mm <= c.kerf_mm:
         raise DesignError(f"cut.gap_mm = {c.gap_mm:g}: must be > cut.kerf_mm = {c.kerf_mm:g} mm")
     if c.margin_mm < c.jig_hole_mm + 4.0:
@@ -368,9 +370,11 @@ def _check_consistency(d: CrawlerDesign) -> None:
                           f"{b.shoulder_inset_mm:g} mm inside the edges at x = {b.shoulder_x_mm:g} mm; "
                           f"must be >= {need_w:.0f} mm (or move body.shoulder_x_mm)")
     if d.payload.bay_length_mm > 0 and not inner.contains(p.bay):
-        raise DesignError(f"payload.bay_length_mm = {d.payload.bay_length_mm:g}: the payload bay behind the "
-                          f"base servos does not fit on the plate; shorten it, widen body.width_mm or move "
-                          f"body.shoulder_x_mm forward")
+        x0, y0, x1, y1 = p.bay.bounds
+        fits = [L for L in range(0, int(d.payload.bay_length_mm)) if inner.contains(box(x1 - L, y0, x1, y1))]
+        most = f"must be <= {fits[-1]} mm" if fits else "does not fit at any length"
+        raise DesignError(f"payload.bay_length_mm = {d.payload.bay_length_mm:g}: {most} to fit on the plate "
+                          f"behind the base servos (or widen body.width_mm, move body.shoulder_x_mm forward)")
     if p.bay.intersects(p.servo_left) or p.bay.intersects(p.servo_right):
         raise DesignError(f"payload.bay_width_mm = {d.payload.bay_width_mm:g}: the bay overlaps the base servos")
     link = link_pattern(servo)

@@ -1,0 +1,1 @@
+"""A quasi-static granular-media simulator of the crawler, built on resistive force theory."""

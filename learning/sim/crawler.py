@@ -1,0 +1,319 @@
+"""The quasi-static crawler: joint trajectories in, body motion out, batched over rollouts.
+
+Model (granular-rft.md, "a fast quasi-static crawler model"):
+- Kinematics: body pose . shoulder . R(base axis, q_base) . fin joint . R(fin axis, q_fin) . fin frame;
+  each fin is rasterised into area elements (fractional boundary area); the right limb mirrors the left.
+- Each joint segment q_t -> q_t+1 (the trajectory is closed: q_T-1 -> q_0) is split into sub-steps.
+  Per sub-step the body's planar increment (dx, dy, dyaw) and its height h solve
+      sum of fin RFT forces + apex RFT + belly support k_b max(0, -h) + belly friction = weight,
+  in x, y, yaw moment and z. Element forces use the element's displacement over the sub-step
+  (rate independent) and are regularised by |d| / sqrt(|d|^2 + eps^2), with eps a fraction of the
+  sub-step's largest fin displacement, so a finer sub-division of the same path converges and a
+  held pose yields nothing. The body height is a static equilibrium variable: its change does not
+  move the elements through the sand.
+- On homogeneous ground the sub-steps are independent and are solved all at once; heterogeneous
+  ground (desert) is solved by fixed-point passes over the body path.
+Units inside: cm, N, rad.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from shapely.geometry import Polygon, box
+
+from learning.sim.media import Fields, Medium, sample_fields
+from learning.sim.morphology import JOINTS, Morphology
+from learning.sim.kernel import assemble, fin_forces, solve_systems
+from learning.sim.rft import plate_angles, tilt_terms
+
+G = 9.81  # m/s^2
+SAND_MARGIN = 5.0  # elements higher than 5 static sinkages above the surface are left out of the balance
+BELLY_SMOOTH = 0.2  # the belly's support is rounded over +-0.2 static sinkages where it lifts off
+STEP_CLAMP = 3.0  # a sub-step moves the body at most 3x the largest fin displacement
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    substeps: int = 2  # sub-steps per joint segment
+    fin_grid: tuple[int, int] = (5, 4)  # fin elements: strips along the span, bands across each strip
+    belly_grid: tuple[int, int] = (3, 2)
+    apex_grid: tuple[int, int] = (2, 3)  # along the flap, across it
+    newton_iters: int = 25
+    tol: float = 1e-8  # on the residual, in units of the weight
+    picard_passes: int = 6  # heterogeneous ground: passes over the body path
+    picard_tol_cm: float = 1e-4
+    dtype: str = "float64"
+
+    def __post_init__(self) -> None:
+        if self.substeps < 1 or min(self.fin_grid) < 1 or min(self.belly_grid) < 1 or min(self.apex_grid) < 1:
+            raise ValueError(f"SimConfig: substeps and grids must be >= 1 (got {self})")
+        if self.dtype not in ("float64", "float32"):
+            raise ValueError(f"SimConfig.dtype {self.dtype!r}: float64 or float32")
+
+
+def raster(poly: Polygon, nx: int, ny: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Area elements of a polygon: nx strips across x, each strip's piece of the polygon cut into ny
+    bands across its own y extent (a grid that follows the outline). Returns centroids (E, 2),
+    areas (E,) and the extents (E, 2) of each element."""
+    x0, _, x1, _ = poly.bounds
+    xs = np.linspace(x0, x1, nx + 1)
+    cents, areas, sizes = [], [], []
+    for i in range(nx):
+        strip = poly.intersection(box(xs[i], -1e9, xs[i + 1], 1e9))
+        if strip.is_empty:
+            continue
+        _, y0, _, y1 = strip.bounds
+        ys = np.linspace(y0, y1, ny + 1)
+        for j in range(ny):
+            piece = strip.intersection(box(xs[i], ys[j], xs[i + 1], ys[j + 1]))
+            if piece.area > 1e-12 * poly.area:
+                c = piece.centroid
+                bx0, by0, bx1, by1 = piece.bounds
+                cents.append((c.x, c.y))
+                areas.append(piece.area)
+                sizes.append((bx1 - bx0, by1 - by0))
+    return np.array(cents), np.array(areas), np.array(sizes)
+
+
+def rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) about a fixed unit axis by angles (...) (Rodrigues)."""
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
+    return np.eye(3) + s * K + (1 - c) * (K @ K)
+
+
+@dataclass
+class SimResult:
+    reward: np.ndarray  # (H,) forward displacement, cm
+    path: np.ndarray  # (H, S+1, 3) body x, y (cm), yaw (rad) after each sub-step
+    sinkage: np.ndarray  # (H, S) body height h, cm (negative: sunk)
+    fin_force: np.ndarray  # (H, S, 3) total fin force on the body, N
+    belly_load: np.ndarray  # (H, S) belly support, N
+    converged: np.ndarray  # (H,) every sub-step solved to tolerance
+
+
+class QVError(ValueError):
+    """Joint targets that are not finite or outside the joint limits."""
+
+
+@dataclass
+class Crawler:
+    morphology: Morphology
+    medium: Medium
+    config: SimConfig = field(default_factory=SimConfig)
+
+    def __post_init__(self) -> None:
+        m, cfg = self.morphology, self.config
+        cm = 0.1
+        fin = Polygon(np.asarray(m.fin_mm) * cm)
+        self.fin_pts, self.fin_area, self.fin_size = raster(fin, *cfg.fin_grid)  # fin frame, cm
+        belly = Polygon(np.asarray(m.belly_mm) * cm)
+        self.belly_area = belly.area
+        pts, areas, _ = raster(belly, *cfg.belly_grid)
+        self.belly_pts, self.belly_share = pts, areas / areas.sum()
+        # apex flap: the upturned plate ahead of its hinge
+        na, nw = cfg.apex_grid
+        L, Wd, th = m.apex_length_mm * cm, m.apex_width_mm * cm, np.radians(m.apex_upturn_deg)
+        u = (np.arange(na) + 0.5) / na * L
+        v = (np.arange(nw) + 0.5) / nw * Wd - Wd / 2
+        U, V = np.meshgrid(u, v, indexing="ij")
+        self.apex_pts = np.stack([m.apex_hinge_x_mm * cm + U.ravel() * np.cos(th), V.ravel(),
+                                  U.ravel() * np.sin(th)], axis=-1)
+        self.apex_area = np.full(len(self.apex_pts), L * Wd / (na * nw))
+        self.apex_normal = np.array([-np.sin(th), 0.0, np.cos(th)])
+        self.apex_half_height = np.full(len(self.apex_pts), 0.5 * L / na * np.sin(th))
+        self.weight = m.mass_kg * G
+        self.shoulder = np.asarray(m.shoulder_mm) * cm
+        self.joint = np.asarray(m.fin_joint_mm) * cm
+        self.frame = np.asarray(m.fin_frame, dtype=float).T  # columns -> matrix
+        self.limits = np.asarray(m.limits_rad, dtype=float)
+        self.length_cm = float(np.ptp(np.asarray(m.belly_mm)[:, 0]) * cm)
+
+    # kinematics -------------------------------------------------------------------------------------
+    def check(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.ndim != 3 or q.shape[2] != 4:
+            raise QVError(f"q: shape {q.shape}, expected (H, T, 4) joint angles in {JOINTS}")
+        if q.shape[1] < 2:
+            raise QVError(f"q: {q.shape[1]} time steps; need at least 2")
+        if not np.all(np.isfinite(q)):
+            h, t, j = np.argwhere(~np.isfinite(q))[0]
+            raise QVError(f"q[{h}, {t}, {j}] = {q[h, t, j]}: joint targets must be finite ({JOINTS[j]})")
+        lo, hi = self.limits[:, 0] - 1e-9, self.limits[:, 1] + 1e-9
+        bad = (q < lo) | (q > hi)
+        if bad.any():
+            h, t, j = np.argwhere(bad)[0]
+            raise QVError(f"q[{h}, {t}, {j}] = {q[h, t, j]:.4f} rad: outside the {JOINTS[j]} limits "
+                          f"[{self.limits[j, 0]:.4f}, {self.limits[j, 1]:.4f}] rad")
+        return q
+
+    def fin_elements(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For joint angles q (..., 4): element positions (..., 2, E, 3) in the body frame, the fin
+        normals (..., 2, 3) and the elements' vertical half-extents (..., 2, E); sides left, right."""
+        m = self.morphology
+        out_p, out_n, out_h = [], [], []
+        local = self.frame[:, :2] @ self.fin_pts.T  # (3, E) in the base-rotated frame
+        mirror = np.array([1.0, -1.0, 1.0])
+        for side, (i_fin, i_base) in enumerate(((0, 2), (1, 3))):
+            Rb = rotation(m.base_axis, q[..., i_base])
+            R = Rb @ rotation(m.fin_axis, q[..., i_fin])
+            p = (self.shoulder + Rb @ self.joint)[..., None, :] + np.swapaxes(R @ local, -1, -2)
+            n = R @ self.frame[:, 2]
+            span_z = np.abs(R[..., 2, :] @ self.frame[:, 0])
+            chord_z = np.abs(R[..., 2, :] @ self.frame[:, 1])
+            out_h.append(0.5 * (span_z[..., None] * self.fin_size[:, 0] + chord_z[..., None] * self.fin_size[:, 1]))
+            out_p.append(p * mirror if side else p)
+            out_n.append(n * mirror if side else n)
+        return np.stack(out_p, axis=-3), np.stack(out_n, axis=-2), np.stack(out_h, axis=-2)
+
+    def substeps(self, q: np.ndarray) -> np.ndarray:
+        """The closed joint path split into sub-steps: (H, T * substeps + 1, 4)."""
+        loop = np.concatenate([q, q[:, :1]], axis=1)
+        n = self.config.substeps
+        f = (np.arange(n) / n)[None, None, :, None]
+        seg = loop[:, :-1, None, :] * (1 - f) + loop[:, 1:, None, :] * f
+        H = q.shape[0]
+        return np.concatenate([seg.reshape(H, -1, 4), loop[:, :1]], axis=1)
+
+    # the rollout ----------------------------------------------------------------------------------
+    def simulate(self, q: np.ndarray, rng: np.random.Generator | None = None) -> SimResult:
+        """Run H trajectories q (H, T, 4) rad; rng draws the ground of heterogeneous media."""
+        q = self.check(q)
+        cfg = self.config
+        H = q.shape[0]
+        path_q = self.substeps(q)  # (H, S+1, 4)
+        S = path_q.shape[1] - 1
+        B = H * S
+        P, Nrm, Hz = self.fin_elements(path_q)  # (H, S+1, 2, E, 3), (H, S+1, 2, 3), (H, S+1, 2, E)
+        E = P.shape[3]
+        mid = (0.5 * (P[:, 1:] + P[:, :-1])).reshape(B, 2 * E, 3)
+        delta = (P[:, 1:] - P[:, :-1]).reshape(B, 2 * E, 3)
+        hz = (0.5 * (Hz[:, 1:] + Hz[:, :-1])).reshape(B, 2 * E)
+        nmid = Nrm[:, 1:] + Nrm[:, :-1]
+        nmid = (nmid / np.linalg.norm(nmid, axis=-1, keepdims=True)).reshape(B, 2, 3)
+        e2b, c2b, s2b = plate_angles(nmid)  # per fin and sub-step
+        coef = np.asarray(self.medium.coef)
+        ab = tilt_terms(coef, c2b, s2b)  # (B, 2, 6)
+        ae2, ac2, as2 = plate_angles(self.apex_normal[None])
+        apex_ab = tilt_terms(coef, ac2, as2)[0]
+        D = np.max(np.linalg.norm(delta, axis=-1), axis=-1)  # (B,) largest fin displacement
+        eps = self.medium.eps_rel * D + self.medium.eps_floor_cm
+        fields = sample_fields(self.medium, rng if rng is not None else np.random.default_rng(0), H)
+        zeta0 = self.medium.zeta * self.medium.day_factor
+        sink = self.weight / (zeta0 * self.belly_area)  # static sinkage of the belly alone
+        Dn = D + self.medium.eps_floor_cm
+        scale = np.stack([Dn, Dn, Dn / self.length_cm, np.full(B, max(sink, 1e-3))], axis=1)
+        u = np.zeros((B, 4))
+        u[:, 3] = -sink
+        pose = np.zeros((H, S + 1, 3))
+        model = np.array([self.medium.belly_mu, self.weight, self.length_cm, float(np.sum(coef[5:8]))])
+        belly = np.column_stack([self.belly_pts, self.belly_share])
+        na = len(self.apex_pts)
+        margin = SAND_MARGIN * sink
+        passes = cfg.picard_passes if (fields is not None or self.medium.kappa > 0) else 1
+        disturbed = None
+        for k_pass in range(passes):
+            zeta, belly_zeta, surface = self._ground(fields, pose, mid, zeta0, disturbed)
+            zeta = np.broadcast_to(np.asarray(zeta, dtype=float), (B, 2 * E + na))
+            surface = np.broadcast_to(np.asarray(surface, dtype=float), (B, 2 * E + na))
+            sys_f = np.column_stack([eps, np.broadcast_to(belly_zeta * self.belly_area, (B,)),
+                                     np.full(B, BELLY_SMOOTH * sink)])
+            start, el, is_fin = assemble(mid, delta, hz, e2b, ab, np.tile(self.fin_area, 2), E, self.apex_pts,
+                                         self.apex_half_height, ae2[0], apex_ab, self.apex_area, zeta, surface,
+                                         margin)
+            u, norm = self._solve(start, el, sys_f, belly, model, u, scale)
+            if np.min(u[:, 3]) < -0.5 * margin:  # sank toward the cut-off: solve again keeping every element
+                margin = np.inf
+                start, el, is_fin = assemble(mid, delta, hz, e2b, ab, np.tile(self.fin_area, 2), E, self.apex_pts,
+                                             self.apex_half_height, ae2[0], apex_ab, self.apex_area, zeta, surface,
+                                             margin)
+                u, norm = self._solve(start, el, sys_f, belly, model, u, scale)
+            new_pose = self._integrate(u.reshape(H, S, 4))
+            change = np.max(np.abs(new_pose[..., :2] - pose[..., :2])) if passes > 1 else 0.0
+            pose = new_pose
+            if self.medium.kappa > 0:
+                depth_now = surface.reshape(H, S, -1) - np.concatenate(
+                    [mid[..., 2], np.broadcast_to(self.apex_pts[:, 2], (B, na))], axis=1).reshape(H, S, -1) \
+                    - u[:, 3].reshape(H, S, 1)
+                previous, disturbed = disturbed, self._disturbance(pose, mid, depth_now, cfg.substeps)
+                if previous is not None and np.array_equal(previous, disturbed) and change < cfg.picard_tol_cm:
+                    break
+            elif change < cfg.picard_tol_cm:
+                break
+        F = np.empty((B, 3))
+        fin_forces(start, el, sys_f, model, is_fin, u, F)
+        h = u[:, 3].reshape(H, S)
+        N = (sys_f[:, 1] * np.maximum(-u[:, 3], 0.0)).reshape(H, S)
+        return SimResult(reward=pose[:, -1, 0] - pose[:, 0, 0], path=pose, sinkage=h, fin_force=F.reshape(H, S, 3),
+                         belly_load=N, converged=(norm.reshape(H, S) <= 10 * self.config.tol).all(axis=1))
+
+    def _solve(self, start, el, sys_f, belly, model, u0, scale):
+        cfg = self.config
+        dt = np.float64 if cfg.dtype == "float64" else np.float32
+        B = start.shape[0] - 1
+        u = np.empty((B, 4))
+        norm = np.empty(B)
+        iters = np.empty(B, dtype=np.int64)
+        solve_systems(start, np.asarray(el, dtype=dt), np.asarray(sys_f, dtype=dt), np.asarray(belly, dtype=dt), model, u0, scale, cfg.tol,
+                      cfg.newton_iters, 1e-7, STEP_CLAMP, u, norm, iters)
+        return u, norm
+
+    def _world(self, pose: np.ndarray, mid: np.ndarray) -> np.ndarray:
+        """World (x, y) of every element (H, S, E', 2), fins then apex, along the body path."""
+        H = pose.shape[0]
+        at = 0.5 * (pose[:, 1:] + pose[:, :-1])  # body pose during each sub-step (H, S, 3)
+        S = at.shape[1]
+        pts = np.concatenate([mid.reshape(H, S, -1, 3), np.broadcast_to(self.apex_pts, (H, S) + self.apex_pts.shape)],
+                             axis=2)
+        c, s = np.cos(at[..., 2])[..., None], np.sin(at[..., 2])[..., None]
+        wx = at[..., 0][..., None] + c * pts[..., 0] - s * pts[..., 1]
+        wy = at[..., 1][..., None] + s * pts[..., 0] + c * pts[..., 1]
+        return np.stack([wx, wy], axis=-1)
+
+    def _ground(self, fields: Fields | None, pose: np.ndarray, mid: np.ndarray, zeta0: float,
+                disturbed: np.ndarray | None = None):
+        """(zeta per element (B, E'), belly zeta (B,), surface height (B, E')) along the current
+        body path; fin elements first, then the apex. Scalars on homogeneous, undisturbed ground.
+        `disturbed` (H, S, E') in {0, 1} weakens zeta by (1 - kappa D)."""
+        H, S = pose.shape[0], pose.shape[1] - 1
+        B = H * S
+        weaken = 1.0 if disturbed is None else (1.0 - self.medium.kappa * disturbed).reshape(B, -1)
+        if fields is None:
+            return (np.asarray(zeta0) if disturbed is None else zeta0 * weaken), np.asarray(zeta0), np.asarray(0.0)
+        xy = self._world(pose, mid)
+        z_mult, surf = fields.sample(xy)
+        b_mult, _ = fields.sample(0.5 * (pose[:, 1:, None, :2] + pose[:, :-1, None, :2]))
+        return (zeta0 * z_mult).reshape(B, -1) * weaken, (zeta0 * b_mult[..., 0]).reshape(B), surf.reshape(B, -1)
+
+    def _disturbance(self, pose: np.ndarray, mid: np.ndarray, depth: np.ndarray, per_segment: int) -> np.ndarray:
+        """D (H, S, E') = 1 where an element is in ground a fin stirred in an earlier joint segment:
+        the path is rasterised on a grid of one element's size, each cell keeping the first segment
+        in which a fin element was in the sand there."""
+        H, S = pose.shape[0], pose.shape[1] - 1
+        xy = self._world(pose, mid)
+        cell = max(float(np.sqrt(self.fin_area.mean())), 1e-6)
+        ij = np.floor(xy / cell).astype(np.int64)
+        ij -= ij.reshape(-1, 2).min(axis=0)
+        n = int(ij.max()) + 1
+        seg = np.broadcast_to((np.arange(S) // per_segment)[None, :, None], depth.shape)
+        key = (np.arange(H)[:, None, None] * n + ij[..., 0]) * n + ij[..., 1]
+        first = np.full(H * n * n, np.iinfo(np.int64).max)
+        wet = depth > 0
+        np.minimum.at(first, key[wet], seg[wet])
+        return (first[key] < seg).astype(float)
+
+    @staticmethod
+    def _integrate(u: np.ndarray) -> np.ndarray:
+        """World pose after each sub-step from body-frame increments (midpoint heading)."""
+        H, S, _ = u.shape
+        yaw = np.concatenate([np.zeros((H, 1)), np.cumsum(u[..., 2], axis=1)], axis=1)
+        mid_yaw = yaw[:, :-1] + 0.5 * u[..., 2]
+        c, s = np.cos(mid_yaw), np.sin(mid_yaw)
+        wx = c * u[..., 0] - s * u[..., 1]
+        wy = s * u[..., 0] + c * u[..., 1]
+        x = np.concatenate([np.zeros((H, 1)), np.cumsum(wx, axis=1)], axis=1)
+        y = np.concatenate([np.zeros((H, 1)), np.cumsum(wy, axis=1)], axis=1)
+        return np.stack([x, y, yaw], axis=-1)

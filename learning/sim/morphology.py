@@ -1,0 +1,75 @@
+"""The plain-numbers description of a crawler that the simulator consumes.
+
+Body frame: origin at the centre of the belly's underside, x forward, y left, z up; lengths in mm
+here, converted to cm once by the simulator. Limb of the left side: the base joint turns about
+`base_axis` through `shoulder_mm`; the fin joint sits at `fin_joint_mm` from the shoulder (in the
+base-rotated frame) and turns about `fin_axis`; `fin_frame` maps fin-frame vectors (span x, chord y,
+normal z) into the base-rotated frame at zero fin angle. The right limb is the mirror image (y -> -y).
+Positive base angles swing the fin forward; positive fin angles lift it.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+JOINTS = ("fin_left", "fin_right", "base_left", "base_right")
+DEFAULT_FILE = Path(__file__).with_name("default_morphology.json")
+
+
+@dataclass(frozen=True)
+class Morphology:
+    belly_mm: tuple[tuple[float, float], ...]  # flat belly outline (up to the apex hinge)
+    apex_hinge_x_mm: float
+    apex_length_mm: float
+    apex_width_mm: float
+    apex_upturn_deg: float
+    mass_kg: float
+    shoulder_mm: tuple[float, float, float]
+    base_axis: tuple[float, float, float]
+    fin_joint_mm: tuple[float, float, float]
+    fin_axis: tuple[float, float, float]
+    fin_frame: tuple[tuple[float, float, float], ...]  # columns: fin x, y, z
+    fin_mm: tuple[tuple[float, float], ...]  # left fin outline in the fin frame
+    neutral_rad: tuple[float, float, float, float]  # joint order JOINTS
+    limits_rad: tuple[tuple[float, float], ...]
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        if self.mass_kg <= 0:
+            raise ValueError(f"morphology: mass_kg = {self.mass_kg} must be > 0")
+        if len(self.neutral_rad) != 4 or len(self.limits_rad) != 4:
+            raise ValueError("morphology: neutral_rad and limits_rad need one entry per joint")
+        for name, (lo, hi), n in zip(JOINTS, self.limits_rad, self.neutral_rad):
+            if not lo <= n <= hi:
+                raise ValueError(f"morphology: neutral of {name} = {n:.3f} rad outside [{lo:.3f}, {hi:.3f}]")
+        if len(self.fin_mm) < 3 or len(self.belly_mm) < 3:
+            raise ValueError("morphology: the fin and belly outlines need at least 3 points")
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict) -> "Morphology":
+        def tup(v):
+            return tuple(tup(x) for x in v) if isinstance(v, (list, tuple)) else v
+
+        return cls(**{k: tup(v) for k, v in data.items()})
+
+    def scaled(self, s: float) -> "Morphology":
+        """All lengths times s (mass unchanged): for the scaling-invariance check."""
+        d = self.to_json()
+        for k in ("belly_mm", "fin_mm"):
+            d[k] = (np.asarray(d[k]) * s).tolist()
+        for k in ("apex_hinge_x_mm", "apex_length_mm", "apex_width_mm"):
+            d[k] = d[k] * s
+        for k in ("shoulder_mm", "fin_joint_mm"):
+            d[k] = (np.asarray(d[k]) * s).tolist()
+        return Morphology.from_json(d)
+
+
+def default_morphology() -> Morphology:
+    """The morphology of chelonia's default design (written by `chelonia.morphology`)."""
+    return Morphology.from_json(json.loads(DEFAULT_FILE.read_text()))

@@ -1,0 +1,200 @@
+"""The granular-media simulator: the physics a correct simulator shows (granular-rft.md)."""
+import json
+
+import numpy as np
+import pytest
+
+from learning.envs import make
+from learning.policy import PeriodicPolicy
+from learning.sim.calibrate import calibrate
+from learning.sim.crawler import Crawler, QVError, SimConfig
+from learning.sim.media import medium
+from learning.sim.morphology import Morphology, default_morphology
+from learning.sim.rft import GENERIC, alpha, plate_force
+
+M = default_morphology()
+FN = M.neutral_rad[0]
+T = 20
+W = 4 * np.pi / T
+
+
+def gait(phase=np.pi, amp_base=0.5, amp_fin=0.45, fin_offset=0.0, T=T):
+    """Both sides alike: base sweeps a cos, fin rises and falls with the given phase lag."""
+    t = np.arange(T)
+    q = np.zeros((1, T, 4))
+    q[0, :, 2] = q[0, :, 3] = amp_base * np.cos(4 * np.pi * t / T)
+    q[0, :, 0] = q[0, :, 1] = np.clip(FN + fin_offset + amp_fin * np.sin(4 * np.pi * t / T + phase),
+                                      M.limits_rad[0][0], M.limits_rad[0][1])
+    return q
+
+
+def sim(q, med="poppy", morph=M, rng=None, **cfg):
+    return Crawler(morph, medium(med) if isinstance(med, str) else med, SimConfig(**cfg)).simulate(q, rng)
+
+
+# RFT ----------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("beta,gamma,ax,az", [(0, 90, 0.0, 1.0), (0, -90, 0.0, -0.25), (90, 0, 0.37, 0.037),
+                                              (0, 0, 0.136, 0.375), (45, 0, 0.341, 0.363), (-45, 0, 0.165, 0.049)])
+def test_sanity_values_of_the_generic_fit(beta, gamma, ax, az):
+    got = alpha(np.radians(beta), np.radians(gamma))
+    assert got == pytest.approx((ax, az), abs=2e-3)
+
+
+def test_mirror_rule_for_motion_beyond_vertical():
+    b, g = np.radians(20.0), np.radians(130.0)
+    ax, az = alpha(b, g)
+    ax2, az2 = alpha(-b, np.pi - g)
+    assert az == pytest.approx(az2) and ax == pytest.approx(-ax2)
+
+
+def test_the_element_law_matches_the_fit_in_the_plane():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        beta, gamma = rng.uniform(-np.pi / 2, np.pi / 2, 2)
+        # plate tilted by beta in the x-z plane, moving along +x and down by gamma
+        normal = np.array([-np.sin(beta), 0.0, np.cos(beta)])
+        v = np.array([np.cos(gamma), 0.0, -np.sin(gamma)])
+        f = plate_force(normal, v, 1.0, 1.0, 1.0)
+        ax, az = alpha(beta, gamma)
+        assert f == pytest.approx([-ax, 0.0, az], rel=5e-4, abs=1e-6)  # f23(1) of the fit is 0.9997
+
+
+def test_force_magnitudes_of_the_plate_and_paddle_cases():
+    zeta_lp = 0.254  # loose-packed poppy, N/cm^3
+    plate = plate_force([0, 0, 1.0], [0, 0, -1.0], 1.0, 6 * 3, zeta_lp)  # 6 x 3 cm plate pushed 1 cm deep
+    assert np.linalg.norm(plate) == pytest.approx(4.6, rel=0.1)
+    paddle = plate_force([1.0, 0, 0], [1.0, 0, 0], 1.0, 3 * 2, zeta_lp)  # 3 cm wide, 2 deep: mean depth 1
+    assert abs(paddle[0]) == pytest.approx(0.56, rel=0.1)
+
+
+# the crawler --------------------------------------------------------------------------------------
+def test_power_stroke_down_moves_forward_and_dragging_does_not():
+    forward = sim(gait(np.pi)).reward[0]
+    backward = sim(gait(0.0)).reward[0]
+    drag = sim(gait(amp_fin=0.0, fin_offset=-0.4)).reward[0]  # fin held low: it drags through recovery
+    assert forward > 2.0
+    assert backward < -2.0
+    assert drag < 0.1 * forward
+
+
+def test_a_held_pose_adds_no_displacement():
+    q = gait(np.pi)
+    held = np.repeat(q, 2, axis=1)  # every pose held for one extra step
+    a, b = sim(q).reward[0], sim(held).reward[0]
+    assert abs(a - b) < 1e-6
+
+
+def test_finer_time_steps_converge_to_the_same_displacement():
+    q = gait(np.pi)
+    r = [sim(q, substeps=n).reward[0] for n in (2, 4, 8, 16)]
+    d = np.abs(np.diff(r))
+    assert d[2] < d[1] < d[0]
+    assert d[2] < 0.005 * abs(r[-1])
+
+
+def test_mirror_symmetric_gait_gives_no_yaw_and_no_drift():
+    res = sim(gait(np.pi))
+    assert abs(res.path[0, -1, 2]) < 1e-9 and abs(res.path[0, -1, 1]) < 1e-9
+    one_sided = gait(np.pi)
+    one_sided[0, :, 1] = M.limits_rad[1][1]  # right fin up: only the left fin works
+    res = sim(one_sided)
+    assert abs(res.path[0, -1, 2]) > 1e-3
+
+
+def test_scaling_lengths_and_zeta_scales_the_displacement_exactly():
+    q = gait(np.pi)
+    base = sim(q).reward[0]
+    for s in (0.5, 2.0):
+        med = medium("poppy")
+        scaled = med.with_(zeta=med.zeta / s**3, eps_floor_cm=med.eps_floor_cm * s)
+        r = sim(q, scaled, M.scaled(s)).reward[0]
+        assert r == pytest.approx(s * base, rel=1e-9)
+
+
+def test_fin_shape_changes_the_reward():
+    import chelonia.design as design
+
+    rewards = {}
+    for fin in ("caretta", "rectangle", "natator", "ellipse"):
+        m = design.CrawlerDesign().with_fin(fin).morphology()
+        rewards[fin] = sim(gait(np.pi), morph=m).reward[0]
+    vals = np.array(list(rewards.values()))
+    assert np.all(vals > 0)
+    assert np.min(np.abs(vals[:, None] - vals[None, :]) + np.eye(4) * 1e9) > 1e-3 * vals.mean()
+
+
+def test_stiff_ground_lets_the_fins_carry_the_body():
+    res = sim(gait(np.pi, fin_offset=-0.3), "desert", rng=np.random.default_rng(0))
+    poppy = sim(gait(np.pi, fin_offset=-0.3))
+    assert res.belly_load.min() < 0.5 * res.belly_load.max()
+    assert poppy.sinkage.min() < res.sinkage.min()  # the light lab bed lets the belly sink more
+
+
+def test_batch_equals_one_by_one():
+    pol = PeriodicPolicy(neutral=M.neutral_rad, limits=M.limits_rad)
+    q = pol.trajectories(np.random.default_rng(3).standard_normal((5, 4, 10)) * 0.2)
+    batch = sim(q).reward
+    single = np.array([sim(q[i:i + 1]).reward[0] for i in range(5)])
+    assert np.allclose(batch, single, atol=1e-12, rtol=0)
+
+
+def test_desert_ground_is_drawn_from_the_rollout_rng():
+    q = np.repeat(gait(np.pi), 3, axis=0)
+    a = sim(q, "desert", rng=np.random.default_rng(1)).reward
+    b = sim(q, "desert", rng=np.random.default_rng(1)).reward
+    c = sim(q, "desert", rng=np.random.default_rng(2)).reward
+    assert np.array_equal(a, b)
+    assert not np.allclose(a, c)
+    assert np.ptp(a) > 0  # three rollouts, three patches of ground
+
+
+def test_disturbed_ground_weakens_re_entry():
+    q = gait(np.pi)
+    plain = sim(q, medium("poppy")).reward[0]
+    loose = sim(q, medium("poppy", kappa=0.45)).reward[0]
+    assert loose != pytest.approx(plain, rel=1e-3)
+
+
+def test_bad_trajectories_are_refused_with_a_clear_error():
+    q = gait(np.pi)
+    bad = q.copy()
+    bad[0, 3, 2] = 2.0
+    with pytest.raises(QVError, match=r"q\[0, 3, 2\] = 2.0000 rad: outside the base_left limits"):
+        sim(bad)
+    nan = q.copy()
+    nan[0, 1, 0] = np.nan
+    with pytest.raises(QVError, match="must be finite"):
+        sim(nan)
+    with pytest.raises(QVError, match="shape"):
+        sim(q[0])
+
+
+def test_calibration_recovers_known_parameters():
+    pol = PeriodicPolicy(neutral=M.neutral_rad, limits=M.limits_rad)
+    q = pol.trajectories(np.random.default_rng(4).standard_normal((24, 4, 10)) * 0.2)
+    truth = medium("poppy", zeta=0.36, belly_mu=0.42, eps_rel=0.32)
+    measured = sim(q, truth).reward
+    fit = calibrate(M, medium("poppy"), q, measured)
+    for k in ("zeta", "belly_mu", "eps_rel"):
+        assert fit.params[k] == pytest.approx(getattr(truth, k), rel=0.02), k
+    assert fit.rms_cm < 1e-3
+
+
+# environments -------------------------------------------------------------------------------------
+def test_make_builds_the_sim_environments_with_overrides():
+    env = make("sim:desert", day="day2", substeps=1, belly_mu=0.6)
+    assert env.medium.day_factor == 1.2 and env.config.substeps == 1 and env.medium.belly_mu == 0.6
+    out = env.rollout(gait(np.pi), np.random.default_rng(0))
+    assert out.rewards.shape == (1,) and out.valid.all() and out.info[0]["converged"] in (True, False)
+    with pytest.raises(ValueError, match="unknown environment option 'wetness'"):
+        make("sim:poppy", wetness=3)
+    with pytest.raises(ValueError, match="env 'sim:moon'"):
+        make("sim:moon")
+
+
+def test_the_default_morphology_is_that_of_the_default_design():
+    from chelonia.design import CrawlerDesign
+
+    assert json.loads(json.dumps(CrawlerDesign().morphology().to_json())) == json.loads(json.dumps(default_morphology().to_json()))
+    m = Morphology.from_json(default_morphology().to_json())
+    assert m == default_morphology()
