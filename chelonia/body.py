@@ -20,7 +20,7 @@ from fins import mount
 from hardware.links import link_pattern
 from laminate.features import Circle, Hinge, Label, flexure_hinge, holes, mounting_holes, stadium
 from laminate.geometry import Laminate
-from laminate.sheet import Part, Sheet, SheetRules, layout
+from laminate.sheet import Part, Sheet, SheetRules, layout, pack
 
 REAR_WALL_MM = 10.0  # the arm's rear wall: stiffness only
 TIE_ARM_MM = 12.0  # tie holes this far either side of the apex hinge
@@ -79,19 +79,27 @@ def body_plate(d: CrawlerDesign) -> Part:
     return _part("body", d, outline, tuple(circles), [hinge], [label])
 
 
+def arm_outline(d: CrawlerDesign):
+    """The left arm's outline, flat, in its own frame: x outward from the base-servo shaft, y forward;
+    and (x_wall, x_end), where its walls begin and where it ends."""
+    s = planview.servo_of(d)
+    w, L = d.arm.width_mm, d.arm.length_mm
+    x_end = L - s.case_x_mm[0] + 3.0
+    x_wall = link_pattern(s).hub_radius_mm + 4.0
+    top = box(0.0, -w / 2.0, x_end, w / 2.0).union(Point(0.0, 0.0).buffer(w / 2.0, quad_segs=16))
+    front = box(x_wall, w / 2.0, x_end, w / 2.0 + planview.wall_mm(d))
+    rear = box(x_wall, -w / 2.0 - REAR_WALL_MM, x_end, -w / 2.0)
+    return shapely.union_all([top, front, rear]), x_wall, x_end
+
+
 def arm(d: CrawlerDesign, side: str) -> Part:
-    """An arm, flat, in its own frame: x outward from the base-servo shaft, y forward."""
+    """An arm, flat (see arm_outline): link holes at its root, the fin servo on its front wall."""
     s = planview.servo_of(d)
     link = link_pattern(s).handed("left")
     w, L = d.arm.width_mm, d.arm.length_mm
     wall = planview.wall_mm(d)
     hub = link.hub_radius_mm
-    x_end = L - s.case_x_mm[0] + 3.0
-    x_wall = hub + 4.0
-    top = box(0.0, -w / 2.0, x_end, w / 2.0).union(Point(0.0, 0.0).buffer(w / 2.0, quad_segs=16))
-    front = box(x_wall, w / 2.0, x_end, w / 2.0 + wall)
-    rear = box(x_wall, -w / 2.0 - REAR_WALL_MM, x_end, -w / 2.0)
-    outline = shapely.union_all([top, front, rear])
+    outline, x_wall, x_end = arm_outline(d)
     circles = list(mounting_holes(link.rivets, link.rivet_hole_mm))
     circles.append(Circle(link.index[0], link.index[1], link.index_hole_mm))
     # fin servo on the front wall: shaft at (L, wall/2 from the hinge), case toward the base
@@ -105,19 +113,28 @@ def arm(d: CrawlerDesign, side: str) -> Part:
     return part if side == "left" else part.mirrored(f"arm-{side}")
 
 
-def fin_mount_plate(d: CrawlerDesign, side: str) -> Part:
-    """The plate between the fin servo's horn and the fin, in the fin frame (origin on the axis).
-    The horn's link pattern points along -y (toward the trailing edge), clear of the fin rivets."""
-    s = planview.servo_of(d)
-    link = link_pattern(s).handed("left")
+def fin_mount_holes(d: CrawlerDesign) -> tuple[Circle, ...]:
+    """The fin-mount plate's holes in the fin frame: the horn's link pattern along -y (toward the
+    trailing edge, clear of the fin rivets), its index hole, and the fin rivets."""
+    link = link_pattern(planview.servo_of(d)).handed("left")
     horn = mounting_holes(link.rivets, link.rivet_hole_mm, angle_deg=-90.0)
     index = mounting_holes((link.index,), link.index_hole_mm, angle_deg=-90.0)
-    fin = tuple(Circle(x, y, mount.RIVET_HOLE_MM) for x, y in mount.RIVETS)
+    return horn + index + tuple(Circle(x, y, mount.RIVET_HOLE_MM) for x, y in mount.RIVETS)
+
+
+def fin_mount_outline(d: CrawlerDesign):
+    link = link_pattern(planview.servo_of(d))
     discs = [Point(0.0, 0.0).buffer(link.hub_radius_mm + 1.0, quad_segs=16)]
-    discs += [Point(c.x, c.y).buffer(c.d / 2.0 + 4.0, quad_segs=16) for c in horn + index + fin]
-    outline = shapely.union_all(discs).convex_hull
+    discs += [Point(c.x, c.y).buffer(c.d / 2.0 + 4.0, quad_segs=16) for c in fin_mount_holes(d)]
+    return shapely.union_all(discs).convex_hull
+
+
+def fin_mount_plate(d: CrawlerDesign, side: str) -> Part:
+    """The plate between the fin servo's horn and the fin, in the fin frame (origin on the axis)."""
+    holes_ = fin_mount_holes(d)
+    outline = fin_mount_outline(d)
     label = Label(8.0, -8.0, 3.0, side[0].upper())
-    part = _part(f"fin-mount-{side}", d, outline, horn + index + fin, [], [label])
+    part = _part(f"fin-mount-{side}", d, outline, holes_, [], [label])
     return part if side == "left" else part.mirrored(f"fin-mount-{side}")
 
 
@@ -128,3 +145,19 @@ def body_parts(d: CrawlerDesign) -> list[Part]:
 
 def body_sheet(d: CrawlerDesign) -> Sheet:
     return layout("body", d.stack_model(), body_parts(d), sheet_rules(d))
+
+
+def sheet_sizes(d: CrawlerDesign) -> dict[str, tuple[float, float]]:
+    """The sizes of the body and fin sheets, from the parts' outlines alone (cheap: no laminates)."""
+    from fins.sheet import fin_outline_pair
+
+    arm_b, plate_b = arm_outline(d)[0].bounds, fin_mount_outline(d).bounds
+    body = [planview.plan(d).outline.bounds, arm_b, _mirrored(arm_b), plate_b, _mirrored(plate_b)]
+    fins = [o.polygon.bounds for o in fin_outline_pair(d.fin_outline())]
+    rules = sheet_rules(d)
+    return {"body": pack(body, rules)[1], "fins": pack(fins, rules)[1]}
+
+
+def _mirrored(b: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    """Bounds of the mirror image (y -> -y)."""
+    return (b[0], -b[3], b[2], -b[1])

@@ -382,6 +382,13 @@ def _check_consistency(d: CrawlerDesign) -> None:
     if a.width_mm < need_w - 1e-9:
         raise DesignError(f"arm.width_mm = {a.width_mm:g}: the link's index hole would reach the wall hinges; "
                           f"must be >= {math.ceil(need_w * 10) / 10:g} mm")
+    from chelonia.body import sheet_sizes
+
+    for sheet, (w, hgt) in sheet_sizes(d).items():
+        bed_w, bed_h = c.bed_width_mm, c.bed_height_mm
+        if not ((w <= bed_w and hgt <= bed_h) or (hgt <= bed_w and w <= bed_h)):
+            raise DesignError(f"cut.bed_height_mm = {bed_h:g}: the {sheet} sheet is {w:.0f} x {hgt:.0f} mm; "
+                              f"must be >= {hgt:.0f} mm for a {bed_w:g} mm wide bed (or make the design smaller)")
     hit = planview.collision_angle(d)
     if hit is not None:
         raise DesignError(f"arm.length_mm = {a.length_mm:g}: at base angle {hit:+.0f}° the fin servo or fin "

@@ -23,11 +23,14 @@ def fin_part(outline: FinOutline, stack: Stack, name: str, label: str) -> Part:
     return Part(name, material, circles, (), (text,))
 
 
-def fin_pair_parts(outline: FinOutline, stack: Stack, letter: str) -> list[Part]:
+def fin_outline_pair(outline: FinOutline) -> tuple[FinOutline, FinOutline]:
     """Left and right fin; the right one is the mirror image, so the etched face is outboard on both."""
-    left = fin_part(outline, stack, "fin-left", f"{letter} L")
-    right = fin_part(FinOutline(outline.name, outline.points * [1.0, -1.0]), stack, "fin-right", f"{letter} R")
-    return [left, right]
+    return outline, FinOutline(outline.name, outline.points * [1.0, -1.0])
+
+
+def fin_pair_parts(outline: FinOutline, stack: Stack, letter: str) -> list[Part]:
+    left, right = fin_outline_pair(outline)
+    return [fin_part(left, stack, "fin-left", f"{letter} L"), fin_part(right, stack, "fin-right", f"{letter} R")]
 
 
 def fin_sheet(outline: FinOutline, stack: Stack, rules: SheetRules, letter: str) -> Sheet:

@@ -80,26 +80,33 @@ class SheetRules:
     max_width_mm: float = 600.0
 
 
-def layout(name: str, stack: Stack, parts: list[Part], rules: SheetRules) -> Sheet:
-    """Place parts in rows, in the order given (shelf packing), and size the sheet around them."""
-    placed: list[Part] = []
+def pack(bounds: list[tuple[float, float, float, float]], rules: SheetRules
+         ) -> tuple[list[tuple[float, float]], tuple[float, float]]:
+    """Shelf packing of parts with these bounds, in the order given: the offset that places each
+    and the sheet size around them (margin, gap and spacing included)."""
     pad = rules.gap_mm + rules.spacing_mm / 2.0
     limit = rules.max_width_mm - 2 * rules.margin_mm
     x = y = row_h = 0.0
-    for part in parts:
-        x0, y0, x1, y1 = part.outline.bounds
+    moves, right, top = [], 0.0, 0.0
+    for x0, y0, x1, y1 in bounds:
         w, h = x1 - x0 + 2 * pad, y1 - y0 + 2 * pad
         if x > 0 and x + w > limit:
             x, y, row_h = 0.0, y + row_h, 0.0
-        placed.append(part.moved(rules.margin_mm + x + pad - x0, rules.margin_mm + y + pad - y0))
+        dx, dy = rules.margin_mm + x + pad - x0, rules.margin_mm + y + pad - y0
+        moves.append((dx, dy))
+        right, top = max(right, x1 + dx), max(top, y1 + dy)
         x += w
         row_h = max(row_h, h)
-    width = max(p.outline.bounds[2] for p in placed) + pad + rules.margin_mm
-    height = max(p.outline.bounds[3] for p in placed) + pad + rules.margin_mm
-    outline = sheet_outline(round(width, 3), round(height, 3))
-    return Sheet(name, stack, outline, tuple(placed),
-                 jig_holes(outline, rules.jig_hole_mm, rules.jig_inset_mm),
+    return moves, (round(right + pad + rules.margin_mm, 3), round(top + pad + rules.margin_mm, 3))
+
+
+def layout(name: str, stack: Stack, parts: list[Part], rules: SheetRules) -> Sheet:
+    """Place parts in rows, in the order given (shelf packing), and size the sheet around them."""
+    moves, (width, height) = pack([p.outline.bounds for p in parts], rules)
+    placed = tuple(p.moved(dx, dy) for p, (dx, dy) in zip(parts, moves))
+    outline = sheet_outline(width, height)
+    return Sheet(name, stack, outline, placed, jig_holes(outline, rules.jig_hole_mm, rules.jig_inset_mm),
                  rules.gap_mm, rules.support_width_mm)
 
 
-__all__ = ["Part", "Sheet", "SheetRules", "layout"]
+__all__ = ["Part", "Sheet", "SheetRules", "layout", "pack"]

@@ -27,13 +27,27 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(home):
     assert not (home / "designs").exists() or not any((home / "designs").iterdir())
 
 
-def test_failed_check_is_refused_unless_forced(home):
-    out = run_cli("design", "new", "--set", "cut.bed_width_mm=150", "--set", "cut.bed_height_mm=150", home=home)
-    assert out.returncode == 2 and "fits-bed" in out.stderr and "--force" in out.stderr
+def test_failed_check_is_refused_unless_forced(home, tmp_path):
+    # a traced fin whose blade hangs on a 0.8 mm neck: a valid outline, but a ligament too thin to cut
+    neck = [(12, -8), (40, -8), (40, -0.4), (44, -0.4), (44, -15), (90, -15), (90, 15), (44, 15), (44, 0.4),
+            (40, 0.4), (40, 8), (12, 8)]
+    fin = tmp_path / "necked.csv"
+    fin.write_text("\n".join(f"{x},{y}" for x, y in neck))
+    out = run_cli("design", "new", "--fin", str(fin), "--fin-root", "12,0", home=home)
+    assert out.returncode == 2 and "min-ligament" in out.stderr and "--force" in out.stderr
     assert not (home / "designs").exists() or not any((home / "designs").iterdir())
-    forced = run_cli("design", "new", "--json", "--force", "--set", "cut.bed_width_mm=150",
-                     "--set", "cut.bed_height_mm=150", home=home, check=True)
-    assert not json.loads(forced.stdout)["checks_ok"]
+    forced = run_cli("design", "new", "--json", "--force", "--fin", str(fin), "--fin-root", "12,0", home=home,
+                     check=True)
+    data = json.loads(forced.stdout)
+    assert not data["checks_ok"]
+    meta = json.loads((home / "designs" / data["tag"] / "design.json").read_text())
+    failed = [c for c in meta["checks"]["fins"] if not c["ok"]]
+    assert [c["name"] for c in failed] == ["min-ligament"] and failed[0]["where"]
+
+
+def test_a_sheet_larger_than_the_laser_bed_is_refused_up_front(home):
+    out = run_cli("design", "new", "--set", "cut.bed_width_mm=300", "--set", "cut.bed_height_mm=150", home=home)
+    assert out.returncode == 2 and out.stderr.startswith("error: cut.bed_height_mm = 150: the body sheet is")
 
 
 def test_list_show_diff(home):

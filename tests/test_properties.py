@@ -1,6 +1,6 @@
 """Property tests over the parameter space: every accepted design passes every check; every
 rejected one raises DesignError (never another exception)."""
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, Phase, assume, given, settings
 from hypothesis import strategies as st
 
 from chelonia.design import SECTIONS, CrawlerDesign
@@ -47,7 +47,9 @@ def assert_all_checks_pass(d):
     assert not failures, (d.diff(CrawlerDesign()), failures)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# no shrinking: each example renders two sheets, and a failure prints its full parameter set
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow],
+          phases=(Phase.explicit, Phase.reuse, Phase.generate))
 @given(designs)
 def test_anywhere_in_the_box_a_design_is_refused_cleanly_or_passes(assign):
     d = accepted_or_design_error(assign)
@@ -55,7 +57,8 @@ def test_anywhere_in_the_box_a_design_is_refused_cleanly_or_passes(assign):
         assert_all_checks_pass(d)
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow],
+          phases=(Phase.explicit, Phase.reuse, Phase.generate))
 @given(near_default)
 def test_designs_near_the_default_are_accepted_and_pass(assign):
     d = accepted_or_design_error(assign)
