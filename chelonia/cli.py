@@ -172,6 +172,161 @@ def fin_list(width: float = typer.Option(130.0, "--body-width", help="body width
     console.print(t)
 
 
+# learning ---------------------------------------------------------------------------------------------
+def _progress_tick(home: Path, run_ids: list[str], json_out: bool):
+    """A progress display fed from the ledger (works for local, worker and Dask runs alike)."""
+    from chelonia.output import interactive
+
+    if not interactive(json_out):
+        return None, None
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[status]}"),
+                   TimeElapsedColumn(), console=err_console)
+    with Ledger(home) as led:
+        tasks = {rid: bar.add_task(rid, total=led.run(rid)["iterations"], status="") for rid in run_ids}
+    watcher = Ledger(home)
+
+    def tick() -> None:
+        for rid, (done, last, status) in watcher.progress(run_ids).items():
+            shown = f"mean {last:+.2f} cm" if last is not None else status
+            bar.update(tasks[rid], completed=done, status=shown)
+
+    return bar, tick
+
+
+@app.command("learn")
+def learn_cmd(
+    tag: Optional[str] = typer.Argument(None, help="design tag (or a unique prefix)"),
+    env: str = typer.Option("sim:poppy", "--env", help="sim:poppy | sim:desert | hardware"),
+    algo: str = typer.Option("groups", "--algo", help="groups | power | cma | random"),
+    iterations: int = typer.Option(10, "--iterations"),
+    rollouts: int = typer.Option(20, "--rollouts", help="rollouts per iteration (plus one of the mean policy)"),
+    sessions: int = typer.Option(1, "--sessions", help="independent sessions, seeds seed .. seed+N-1"),
+    seed: int = typer.Option(0, "--seed"),
+    workers: int = typer.Option(1, "--workers", help="local worker processes"),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:port)"),
+    resume: Optional[str] = typer.Option(None, "--resume", help="continue an interrupted run"),
+    mode: Optional[str] = typer.Option(None, "--mode", help="GrouPS mode: consistent | faithful"),
+    json_out: bool = JSON,
+) -> None:
+    """Learn a gait for a tagged design; every rollout is committed to the ledger as it happens."""
+    from chelonia.loop import create_runs, learn, status_of
+
+    home = writable_home(STATE["home"])
+    with Ledger(home) as led:
+        if resume:
+            row = led.run(resume)
+            if row["status"] == "finished":
+                raise UserError(f"run {row['id']} is already finished; start a new one with `chelonia learn {row['tag']}`")
+            if status_of(row) == "running":
+                raise UserError(f"run {row['id']} is running in process {row['pid']} on {row['host']}")
+            run_ids = [row["id"]]
+        else:
+            if not tag:
+                raise UserError("learn: name a design TAG (see `chelonia design list`) or --resume RUN")
+            cfg = {"mode": mode} if mode and algo == "groups" else {}
+            run_ids = create_runs(led, tag, env, algo, seed, sessions, iterations, rollouts, cfg)
+    if not json_out:
+        for rid in run_ids:
+            err_console.print(f"run {rid}")
+    bar, tick = _progress_tick(home, run_ids, json_out)
+    try:
+        if bar is not None:
+            with bar:
+                results = learn(home, run_ids, workers, scheduler, tick=tick)
+                tick()
+        else:
+            results = learn(home, run_ids, workers, scheduler)
+    except KeyboardInterrupt:
+        err_console.print(f"interrupted; resume with: chelonia learn --resume {run_ids[0]}"
+                          + (f" (and {len(run_ids) - 1} more, see `chelonia runs`)" if len(run_ids) > 1 else ""))
+        raise typer.Exit(130)
+    if json_out:
+        print_json({"runs": [{"id": r["id"], "seed": r["seed"], "status": r["status"], "mean_rewards": r["mean_rewards"]}
+                             for r in results]})
+        return
+    t = Table("run", "seed", "status", "last mean (cm)", "best mean (cm)")
+    for r in results:
+        last = r["mean_rewards"][-1] if r["mean_rewards"] else None
+        t.add_row(r["id"], str(r["seed"]), r["status"], f"{last:.2f}" if last is not None else "-",
+                  f"{r['best_mean_reward']:.2f}" if r["best_mean_reward"] is not None else "-")
+    console.print(t)
+
+
+@app.command("runs")
+def runs_cmd(tag: Optional[str] = typer.Argument(None), json_out: bool = JSON) -> None:
+    """Runs in the ledger with status (running, finished, interrupted) and progress."""
+    from chelonia.loop import summary
+
+    with ledger() as led:
+        wanted = led.design(tag).tag if tag else None
+        rows = [summary(led, r["id"]) for r in led.runs(wanted)]
+    if json_out:
+        print_json(rows)
+        return
+    t = Table("run", "design", "env", "algo", "seed", "status", "iterations", "best mean (cm)")
+    for r in rows:
+        t.add_row(r["id"], r["tag"], r["env"], r["algo"], str(r["seed"]), r["status"],
+                  f"{r['iterations_done']}/{r['iterations']}",
+                  f"{r['best_mean_reward']:.2f}" if r["best_mean_reward"] is not None else "-")
+    console.print(t)
+
+
+@app.command("eval")
+def eval_cmd(run: str, env: str = typer.Option(..., "--env", help="environment to execute the mean policies in"),
+             repeats: int = typer.Option(1, "--repeats"), json_out: bool = JSON) -> None:
+    """Execute each iteration's mean policy of RUN in ENV (the lab -> desert transfer) and store it."""
+    from chelonia.loop import evaluate
+
+    with ledger() as led:
+        res = evaluate(led, led.run(run)["id"], env, repeats)
+    if json_out:
+        print_json(res)
+        return
+    t = Table("iteration", "learned (cm)", f"{env} (cm)", title=res["eval"])
+    for row in res["iterations"]:
+        vals = [v for v in row["rewards"] if v is not None]
+        lab = row["lab_reward"]
+        t.add_row(str(row["k"]), f"{lab:.2f}" if lab is not None else "-",
+                  f"{sum(vals) / len(vals):.2f}" if vals else "invalid")
+    console.print(t)
+
+
+@app.command("compare")
+def compare_cmd(targets: list[str] = typer.Argument(..., help="design tags and/or run ids"),
+                out: Optional[Path] = typer.Option(None, "--out", help="report path (default: HOME/reports/...)"),
+                json_out: bool = JSON) -> None:
+    """A self-contained HTML report comparing designs and their learning, and a summary here."""
+    from chelonia.report import default_out, group_rows, markdown, resolve, write_report
+
+    home = writable_home(STATE["home"])
+    with Ledger(home) as led:
+        comparison = resolve(led, targets)
+    paths = write_report(comparison, (out or default_out(home, targets)).resolve())
+    if json_out:
+        print_json({"report": str(paths["index.html"]), "files": {k: str(v) for k, v in paths.items()},
+                    "groups": group_rows(comparison)})
+        return
+    sys.stdout.write(markdown(comparison))
+    console.print(f"report: {paths['index.html']}", highlight=False)
+
+
+@app.command("demo")
+def demo_cmd(workers: int = typer.Option(2, "--workers"), json_out: bool = JSON) -> None:
+    """The whole study in the simulator: four fins, lab learning, desert transfer, the report."""
+    from chelonia.demo import run_demo
+
+    home = writable_home(STATE["home"])
+    say = (lambda m: None) if json_out else (lambda m: err_console.print(m, highlight=False))
+    res = run_demo(home, workers=workers, say=say)
+    if json_out:
+        print_json(res)
+        return
+    sys.stdout.write(res["summary"])
+    console.print(f"report: {res['report']}  ({res['timings']['total_s']:.0f} s)", highlight=False)
+
+
 def main() -> None:
     try:
         app()

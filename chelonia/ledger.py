@@ -12,7 +12,7 @@ import sqlite3
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 from chelonia.errors import UserError
 
@@ -35,15 +35,15 @@ CREATE TABLE IF NOT EXISTS iterations (
     mean_valid INTEGER NOT NULL, best_reward REAL, state TEXT NOT NULL, rng TEXT NOT NULL,
     created REAL NOT NULL, PRIMARY KEY (run, k));
 CREATE TABLE IF NOT EXISTS rollouts (
-    run TEXT NOT NULL, k INTEGER NOT NULL, n INTEGER NOT NULL, kind TEXT NOT NULL, theta TEXT NOT NULL,
-    q_digest TEXT NOT NULL, reward REAL, valid INTEGER NOT NULL, reason TEXT, info TEXT,
-    created REAL NOT NULL, PRIMARY KEY (run, k, n));
+    run TEXT NOT NULL, k INTEGER NOT NULL, n INTEGER NOT NULL, attempt INTEGER NOT NULL, kind TEXT NOT NULL,
+    theta TEXT NOT NULL, q_digest TEXT NOT NULL, reward REAL, valid INTEGER NOT NULL, reason TEXT, info TEXT,
+    created REAL NOT NULL, PRIMARY KEY (run, k, n, attempt));
 CREATE TABLE IF NOT EXISTS evaluations (
     id TEXT PRIMARY KEY, run TEXT NOT NULL, env TEXT NOT NULL, repeats INTEGER NOT NULL,
     status TEXT NOT NULL, created REAL NOT NULL);
 CREATE TABLE IF NOT EXISTS eval_results (
     eval TEXT NOT NULL, k INTEGER NOT NULL, r INTEGER NOT NULL, reward REAL, valid INTEGER NOT NULL,
-    reason TEXT, PRIMARY KEY (eval, k, r));
+    reason TEXT, info TEXT, PRIMARY KEY (eval, k, r));
 CREATE INDEX IF NOT EXISTS runs_tag ON runs (tag);
 """
 
@@ -156,10 +156,121 @@ class Ledger:
         return row["tag"] if row else None
 
 
+    # runs -------------------------------------------------------------------------------------------
+    def add_run(self, run_id: str, tag: str, env: str, algo: str, config: dict, seed: int, iterations: int,
+                rollouts: int) -> None:
+        now = time.time()
+        with self.transaction() as db:
+            db.execute("INSERT INTO runs VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?)",
+                       (run_id, tag, env, algo, json.dumps(config, sort_keys=True), seed, "created", iterations,
+                        rollouts, None, None, now, now))
+
+    def run(self, run_id: str) -> dict[str, Any]:
+        row = self.db.execute("SELECT * FROM runs WHERE id=?", (run_id,)).fetchone()
+        if row is None:
+            rows_ = self.db.execute("SELECT * FROM runs WHERE id LIKE ?", (run_id + "%",)).fetchall() \
+                if len(run_id) >= 4 else []
+            if len(rows_) != 1:
+                raise UserError(f"run {run_id!r} not found in {self.path} (see `chelonia runs`)"
+                                if not rows_ else f"run {run_id!r} is ambiguous: "
+                                                  f"{', '.join(r['id'] for r in rows_[:5])}")
+            row = rows_[0]
+        out = dict(row)
+        out["config"] = json.loads(out["config"])
+        return out
+
+    def runs(self, tag: str | None = None) -> list[dict[str, Any]]:
+        q = "SELECT * FROM runs" + (" WHERE tag=?" if tag else "") + " ORDER BY created, id"
+        out = []
+        for row in self.db.execute(q, (tag,) if tag else ()):
+            d = dict(row)
+            d["config"] = json.loads(d["config"])
+            out.append(d)
+        return out
+
+    def set_status(self, run_id: str, status: str, claim: bool = False) -> None:
+        host, pid = host_pid()
+        with self.transaction() as db:
+            if claim:
+                db.execute("UPDATE runs SET status=?, pid=?, host=?, updated=? WHERE id=?",
+                           (status, pid, host, time.time(), run_id))
+            else:
+                db.execute("UPDATE runs SET status=?, updated=? WHERE id=?", (status, time.time(), run_id))
+
+    def add_rollout(self, run_id: str, k: int, n: int, attempt: int, kind: str, theta: list, q_digest: str,
+                    reward: float | None, valid: bool, reason: str | None, info: dict) -> None:
+        with self.transaction() as db:
+            db.execute("INSERT OR REPLACE INTO rollouts VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
+                       (run_id, k, n, attempt, kind, json.dumps(theta), q_digest, reward, int(valid), reason,
+                        json.dumps(info, sort_keys=True), time.time()))
+
+    def add_iteration(self, run_id: str, k: int, mean_theta: list, mean_reward: float | None, mean_valid: bool,
+                      best_reward: float | None, state: dict, rng: dict) -> None:
+        with self.transaction() as db:
+            db.execute("INSERT OR REPLACE INTO iterations VALUES (?,?,?,?,?,?,?,?,?)",
+                       (run_id, k, json.dumps(mean_theta), mean_reward, int(mean_valid), best_reward,
+                        json.dumps(state), json.dumps(rng), time.time()))
+            db.execute("UPDATE runs SET updated=? WHERE id=?", (time.time(), run_id))
+
+    def iterations(self, run_id: str) -> list[dict[str, Any]]:
+        out = []
+        for row in self.db.execute("SELECT * FROM iterations WHERE run=? ORDER BY k", (run_id,)):
+            d = dict(row)
+            for key in ("mean_theta", "state", "rng"):
+                d[key] = json.loads(d[key])
+            out.append(d)
+        return out
+
+    def progress(self, run_ids: list[str]) -> dict[str, tuple[int, float | None, str]]:
+        """(iterations done, last mean-policy reward, status) of each run."""
+        out = {}
+        for rid in run_ids:
+            done = self.db.execute("SELECT COUNT(*) FROM iterations WHERE run=?", (rid,)).fetchone()[0]
+            last = self.db.execute("SELECT mean_reward FROM iterations WHERE run=? ORDER BY k DESC LIMIT 1",
+                                   (rid,)).fetchone()
+            status = self.db.execute("SELECT status FROM runs WHERE id=?", (rid,)).fetchone()
+            out[rid] = (done, last[0] if last else None, status[0] if status else "?")
+        return out
+
+    def rollouts(self, run_id: str, k: int | None = None) -> list[dict[str, Any]]:
+        q = "SELECT * FROM rollouts WHERE run=?" + (" AND k=?" if k is not None else "") + " ORDER BY k, n, attempt"
+        out = []
+        for row in self.db.execute(q, (run_id, k) if k is not None else (run_id,)):
+            d = dict(row)
+            d["theta"] = json.loads(d["theta"])
+            d["info"] = json.loads(d["info"]) if d["info"] else {}
+            out.append(d)
+        return out
+
+    def count_rollouts(self, run_id: str) -> int:
+        return self.db.execute("SELECT COUNT(*) FROM rollouts WHERE run=?", (run_id,)).fetchone()[0]
+
+    # evaluations ------------------------------------------------------------------------------------
+    def add_evaluation(self, eval_id: str, run_id: str, env: str, repeats: int) -> None:
+        with self.transaction() as db:
+            db.execute("INSERT INTO evaluations VALUES (?,?,?,?,?,?)",
+                       (eval_id, run_id, env, repeats, "running", time.time()))
+
+    def add_eval_result(self, eval_id: str, k: int, r: int, reward: float | None, valid: bool,
+                        reason: str | None, info: dict) -> None:
+        with self.transaction() as db:
+            db.execute("INSERT OR REPLACE INTO eval_results VALUES (?,?,?,?,?,?,?)",
+                       (eval_id, k, r, reward, int(valid), reason, json.dumps(info, sort_keys=True)))
+
+    def finish_evaluation(self, eval_id: str) -> None:
+        with self.transaction() as db:
+            db.execute("UPDATE evaluations SET status='finished' WHERE id=?", (eval_id,))
+
+    def evaluations(self, run_id: str | None = None) -> list[dict[str, Any]]:
+        q = "SELECT * FROM evaluations" + (" WHERE run=?" if run_id else "") + " ORDER BY created"
+        out = []
+        for row in self.db.execute(q, (run_id,) if run_id else ()):
+            d = dict(row)
+            d["results"] = [dict(r) for r in self.db.execute(
+                "SELECT k, r, reward, valid, reason FROM eval_results WHERE eval=? ORDER BY k, r", (d["id"],))]
+            out.append(d)
+        return out
+
+
 def host_pid() -> tuple[str, int]:
     return socket.gethostname(), os.getpid()
-
-
-def rows(cursor) -> Iterator[dict[str, Any]]:
-    for r in cursor:
-        yield dict(r)

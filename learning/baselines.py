@@ -32,7 +32,7 @@ def _unarrays(d: dict[str, Any]) -> dict[str, np.ndarray]:
 @dataclass(frozen=True)
 class PowerConfig:
     rollouts: int = 20
-    best: int = 10  # rollouts (over all iterations) that enter each update: importance reuse
+    best: int | None = None  # rollouts (over all iterations) in each update; None: half of `rollouts`
     transform: str = "exp"
     exp_h: float = 10.0
     init_std: float = 0.15  # rad per coefficient, as GrouPS's initial exploration
@@ -40,6 +40,8 @@ class PowerConfig:
     min_std: float = 1e-3
 
     def __post_init__(self) -> None:
+        if self.best is None:
+            object.__setattr__(self, "best", max(1, self.rollouts // 2))
         if self.transform not in TRANSFORMS:
             raise ValueError(f"PoWER transform {self.transform!r}: must be one of {', '.join(TRANSFORMS)}")
 

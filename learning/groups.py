@@ -41,7 +41,7 @@ class GroupsConfig:
     latent: int = 3
     rank: int = 1
     rollouts: int = 20
-    best: int = 10
+    best: int | None = None  # elite rollouts; None: half of them (the paper's 10 of 20)
     mode: str = "consistent"
     transform: str = "exp"
     exp_h: float = 10.0
@@ -62,6 +62,8 @@ class GroupsConfig:
             raise ValueError(f"GrouPS mode {self.mode!r}: must be one of {', '.join(MODES)}")
         if self.transform not in TRANSFORMS:
             raise ValueError(f"GrouPS transform {self.transform!r}: must be one of {', '.join(TRANSFORMS)}")
+        if self.best is None:
+            object.__setattr__(self, "best", max(1, self.rollouts // 2))
         if self.latent < 0 or self.rank < 1 or not (1 <= self.best <= self.rollouts + self.reuse):
             raise ValueError(f"GrouPS: latent = {self.latent}, rank = {self.rank}, best = {self.best}, "
                              f"rollouts = {self.rollouts}: need latent >= 0, rank >= 1, 1 <= best <= rollouts")

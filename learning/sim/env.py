@@ -24,6 +24,7 @@ class SimEnv:
     config: SimConfig = field(default_factory=SimConfig)
     dt: float = 0.1
     joint_names: tuple[str, ...] = JOINTS
+    deterministic: bool = True  # the same q and rng give the same rollouts
     last: SimResult | None = None
 
     @classmethod

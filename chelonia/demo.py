@@ -1,0 +1,63 @@
+"""`chelonia demo`: the whole study in the simulator, end to end (after Luck et al., RSS 2017).
+
+Four fins A-D on one body; five GrouPS sessions of each on poppy seeds (10 iterations x 21
+rollouts); every session's mean policies executed in the desert (the lab -> desert transfer); two
+desert learning sessions each for fins A and C; and the comparison report.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Callable
+
+from chelonia.design import CrawlerDesign
+from chelonia.designs import new_design
+from chelonia.ledger import Ledger
+from chelonia.loop import create_runs, evaluate, learn
+from chelonia.report import markdown, resolve, write_report
+from fins.library import LETTERS, LIBRARY
+
+SESSIONS = 5
+DESERT_SESSIONS = 2
+DESERT_FINS = ("caretta", "natator")  # A and C
+
+
+def run_demo(home: Path, workers: int = 2, sessions: int = SESSIONS, iterations: int = 10,
+             say: Callable[[str], None] = print, tick: Callable[[], None] | None = None) -> dict:
+    t0 = time.perf_counter()
+    timings = {}
+    tags: dict[str, str] = {}
+    with Ledger(home) as ledger:
+        parent = None
+        for fin in LIBRARY:
+            d = CrawlerDesign().with_fin(fin).with_label(f"fin {LETTERS[fin]} {fin}", parent)
+            made = new_design(ledger, d)
+            tags[fin] = made.rendered.tag
+            parent = parent or made.rendered.tag
+            say(f"design {made.rendered.tag}: fin {LETTERS[fin]} ({fin})"
+                + (" — only the fin sheet differs" if made.body_unchanged_from else ""))
+        timings["designs_s"] = time.perf_counter() - t0
+        poppy = {fin: create_runs(ledger, tag, "sim:poppy", "groups", 0, sessions, iterations, 20)
+                 for fin, tag in tags.items()}
+        desert = {fin: create_runs(ledger, tags[fin], "sim:desert", "groups", 100, DESERT_SESSIONS, iterations, 20)
+                  for fin in DESERT_FINS}
+    t1 = time.perf_counter()
+    all_runs = [r for ids in poppy.values() for r in ids] + [r for ids in desert.values() for r in ids]
+    say(f"learning: {len(all_runs)} sessions x {iterations} iterations x 21 rollouts, {workers} worker(s)")
+    learn(home, all_runs, workers=workers, tick=tick)
+    timings["learning_s"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    with Ledger(home) as ledger:
+        for ids in poppy.values():
+            for rid in ids:
+                evaluate(ledger, rid, "sim:desert")
+        timings["transfer_s"] = time.perf_counter() - t2
+        t3 = time.perf_counter()
+        comparison = resolve(ledger, list(tags.values()))
+    out = home / "reports" / "demo" / "index.html"
+    paths = write_report(comparison, out, title="chelonia demo — four fins, lab and desert")
+    timings["report_s"] = time.perf_counter() - t3
+    timings["total_s"] = time.perf_counter() - t0
+    summary = markdown(comparison)
+    return {"report": str(paths["index.html"]), "tags": tags, "runs": all_runs, "summary": summary,
+            "timings": {k: round(v, 2) for k, v in timings.items()}}
