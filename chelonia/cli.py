@@ -18,8 +18,10 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
                   help="Design, fabricate and teach laminate crawling robots inspired by sea turtles.")
 design_app = typer.Typer(no_args_is_help=True, help="Generate and inspect tagged designs.")
 fin_app = typer.Typer(no_args_is_help=True, help="The fin library.")
+hardware_app = typer.Typer(no_args_is_help=True, help="The real robot: servos and camera.")
 app.add_typer(design_app, name="design")
 app.add_typer(fin_app, name="fin")
+app.add_typer(hardware_app, name="hardware")
 
 STATE: dict[str, Any] = {"home": None}
 JSON = typer.Option(False, "--json", help="machine-readable output")
@@ -208,11 +210,20 @@ def learn_cmd(
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:port)"),
     resume: Optional[str] = typer.Option(None, "--resume", help="continue an interrupted run"),
     mode: Optional[str] = typer.Option(None, "--mode", help="GrouPS mode: consistent | faithful"),
+    port: Optional[str] = typer.Option(None, "--port", help="hardware: servo bus device, e.g. /dev/ttyUSB0"),
+    camera: Optional[str] = typer.Option(None, "--camera", help="hardware: camera index or video file"),
+    reset: str = typer.Option("manual", "--reset", help="hardware: manual | manual:SECONDS | ur:ADDRESS"),
+    dry_run: bool = typer.Option(False, "--dry-run", help="hardware: print the first trajectories and limits, move nothing"),
     json_out: bool = JSON,
 ) -> None:
     """Learn a gait for a tagged design; every rollout is committed to the ledger as it happens."""
     from chelonia.loop import create_runs, learn, status_of
 
+    env_options = None
+    if env == "hardware":
+        env_options = {"reset": reset, **({"port": port} if port else {}), **({"camera": camera} if camera else {})}
+        if dry_run:
+            return _dry_run(tag, algo, rollouts, seed, json_out)
     home = writable_home(STATE["home"])
     with Ledger(home) as led:
         if resume:
@@ -234,10 +245,10 @@ def learn_cmd(
     try:
         if bar is not None:
             with bar:
-                results = learn(home, run_ids, workers, scheduler, tick=tick)
+                results = learn(home, run_ids, workers, scheduler, env_options, tick=tick)
                 tick()
         else:
-            results = learn(home, run_ids, workers, scheduler)
+            results = learn(home, run_ids, workers, scheduler, env_options)
     except KeyboardInterrupt:
         err_console.print(f"interrupted; resume with: chelonia learn --resume {run_ids[0]}"
                           + (f" (and {len(run_ids) - 1} more, see `chelonia runs`)" if len(run_ids) > 1 else ""))
@@ -252,6 +263,44 @@ def learn_cmd(
         t.add_row(r["id"], str(r["seed"]), r["status"], f"{last:.2f}" if last is not None else "-",
                   f"{r['best_mean_reward']:.2f}" if r["best_mean_reward"] is not None else "-")
     console.print(t)
+
+
+def _dry_run(tag: Optional[str], algo: str, rollouts: int, seed: int, json_out: bool) -> None:
+    """The first iteration's trajectories in raw servo units and the limits; nothing moves."""
+    import numpy as np
+
+    from chelonia.designs import load_design
+    from hardware.profiles import profile
+    from hardware.servo import JointMap
+    from learning.algos import make_algorithm
+    from learning.runner import policy_for
+
+    if not tag:
+        raise UserError("learn --dry-run: name a design TAG")
+    with ledger() as led:
+        d = load_design(led, tag)
+    m = d.morphology()
+
+    class _Shape:  # what policy_for needs of an environment
+        morphology = m
+
+    policy = policy_for(_Shape())
+    rng = np.random.default_rng(seed)
+    algo_obj = make_algorithm(algo, policy, rng, {"rollouts": rollouts})
+    q = policy.trajectories(algo_obj.ask(rng, rollouts))
+    jm = JointMap(profile(d.servo.profile))
+    loop = np.concatenate([q, q[:, :1]], axis=1)
+    raw = jm.to_raw(loop)
+    limits = jm.raw_limits(np.asarray(m.limits_rad))
+    if json_out:
+        print_json({"design": d.tag, "profile": d.servo.profile, "joints": list(m.neutral_rad and
+                    ("fin_left", "fin_right", "base_left", "base_right")), "limits_raw": limits.tolist(),
+                    "trajectories_raw": raw.tolist()})
+        return
+    console.print(f"dry run of {d.tag} ({d.servo.profile}): raw limits {limits.tolist()}")
+    for i, traj in enumerate(raw[:3]):
+        console.print(f"trajectory {i}: " + " ".join("/".join(str(v) for v in step) for step in traj))
+    console.print(f"... {len(raw)} trajectories of {raw.shape[1]} steps; nothing was moved")
 
 
 @app.command("runs")
@@ -325,6 +374,69 @@ def demo_cmd(workers: int = typer.Option(2, "--workers"), json_out: bool = JSON)
         return
     sys.stdout.write(res["summary"])
     console.print(f"report: {res['report']}  ({res['timings']['total_s']:.0f} s)", highlight=False)
+
+
+@hardware_app.command("check")
+def hardware_check(port: str = typer.Option(..., "--port", help="servo bus device"),
+                   camera: str = typer.Option("0", "--camera", help="camera index or image/video file"),
+                   profile_name: str = typer.Option("xl320", "--profile", help="servo profile"),
+                   marker: int = typer.Option(0, "--marker", help="ArUco marker id on the robot"),
+                   json_out: bool = JSON) -> None:
+    """Ping the four servos, read limits, temperatures and voltage, find the marker in a test frame."""
+    from hardware.camera import Camera, MarkerTracker
+    from hardware.profiles import profile
+    from hardware.servo import BusError, ServoBus, ServoFault
+
+    try:
+        prof = profile(profile_name)
+    except ValueError as e:
+        raise UserError(f"--profile {profile_name}: {e}") from None
+    report: dict[str, Any] = {"port": port, "servos": {}, "problems": []}
+    try:
+        bus = ServoBus(port, prof).connect()
+    except (BusError, ValueError) as e:
+        raise UserError(f"--port {port}: {e}") from None
+    with bus:
+        for i in bus.ids:
+            try:
+                state = bus.state(i)
+                cw, ccw = bus.read(i, prof.control.cw_limit, 2), bus.read(i, prof.control.ccw_limit, 2)
+                report["servos"][str(i)] = {"model": bus.ping(i), "limits_raw": [cw, ccw],
+                                            "temperature_c": state.temperature_c, "voltage_v": state.voltage_v,
+                                            "hardware_error": state.hardware_error}
+                if state.hardware_error:
+                    report["problems"].append(f"servo {i}: hardware error {state.hardware_error:#04x}")
+            except (BusError, ServoFault) as e:
+                report["servos"][str(i)] = {"error": str(e)}
+                report["problems"].append(str(e))
+    try:
+        cam = Camera(camera)
+        frame = cam.still()
+        cam.close()
+        found = MarkerTracker(marker).detect(frame)
+        report["marker"] = {"found": found is not None,
+                            "center_px": [float(v) for v in found.center] if found is not None else None}
+        if found is None:
+            report["problems"].append(f"marker {marker} not in the camera frame")
+    except OSError as e:
+        report["marker"] = {"found": False, "error": str(e)}
+        report["problems"].append(str(e))
+    report["ok"] = not report["problems"]
+    if json_out:
+        print_json(report)
+        return
+    t = Table("servo", "model", "limits", "temperature", "voltage", "status")
+    for i, s in report["servos"].items():
+        if "error" in s:
+            t.add_row(i, "-", "-", "-", "-", s["error"])
+        else:
+            t.add_row(i, str(s["model"]), f"{s['limits_raw'][0]}..{s['limits_raw'][1]}", f"{s['temperature_c']} °C",
+                      f"{s['voltage_v']:.1f} V", "ok" if not s["hardware_error"] else f"error {s['hardware_error']:#04x}")
+    console.print(t)
+    m = report["marker"]
+    console.print(f"marker {marker}: " + (f"found at {m['center_px']}" if m.get("found") else "NOT found"))
+    if report["problems"]:
+        console.print("problems: " + "; ".join(report["problems"]))
 
 
 def main() -> None:

@@ -129,8 +129,12 @@ def execute_run(home: str | Path, run_id: str, env_options: dict[str, Any] | Non
         if status_of(row) == "running":
             raise UserError(f"run {run_id} is running in process {row['pid']} on {row['host']}")
         design = load_design(ledger, row["tag"])
+        options = dict(env_options or {})
+        if row["env"] == "hardware":
+            options.setdefault("profile", design.servo.profile)
+            options.setdefault("log_dir", str(Path(home) / "hardware" / run_id))
         try:
-            env = make(row["env"], design.morphology(), **(env_options or {}))
+            env = make(row["env"], design.morphology(), **options)
         except ValueError as e:
             raise UserError(f"--env {row['env']}: {e}") from None
         cfg = dict(row["config"])

@@ -1,0 +1,197 @@
+"""The servo bus: four Dynamixel servos through the official SDK (Protocol 2.0 for the XL-320,
+1.0 for the AX-12A). Every call checks both the communication result and the servo's error byte.
+
+Angles are converted to raw units here, per servo profile (the SDK's "easy" layer declares the
+wrong range for the XL-320): raw = centre + sign * (angle + offset) / degrees_per_unit.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hardware.profiles import ServoProfile
+
+JOINTS = ("fin_left", "fin_right", "base_left", "base_right")
+DEFAULT_IDS = (1, 2, 3, 4)  # servo IDs in joint order
+
+
+class BusError(RuntimeError):
+    """The bus did not deliver a packet (no reply, corrupt reply, port trouble)."""
+
+
+class ServoFault(RuntimeError):
+    """A servo answered with an error: overheating, overload, voltage, access, range."""
+
+
+@dataclass(frozen=True)
+class ServoState:
+    id: int
+    position: int
+    load: int
+    voltage_v: float
+    temperature_c: int
+    hardware_error: int
+
+
+@dataclass(frozen=True)
+class JointMap:
+    """How joint angles (rad, the simulator's conventions) map to raw servo units."""
+
+    profile: ServoProfile
+    ids: tuple[int, ...] = DEFAULT_IDS
+    signs: tuple[int, ...] = (1, -1, 1, -1)  # the right side is mounted mirrored
+    offsets_rad: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)  # calibration: joint angle at the servo's centre
+
+    def to_raw(self, q: np.ndarray) -> np.ndarray:
+        """q (..., 4) rad -> raw positions (..., 4), rounded and kept inside the servo's range."""
+        deg = np.degrees(np.asarray(q, dtype=float) + np.asarray(self.offsets_rad))
+        raw = self.profile.center_unit + np.asarray(self.signs) * deg / self.profile.degrees_per_unit
+        return np.clip(np.rint(raw), 0, self.profile.position_units - 1).astype(int)
+
+    def to_rad(self, raw: np.ndarray) -> np.ndarray:
+        deg = (np.asarray(raw, dtype=float) - self.profile.center_unit) * self.profile.degrees_per_unit
+        return np.radians(deg * np.asarray(self.signs)) - np.asarray(self.offsets_rad)
+
+    def raw_limits(self, limits_rad: np.ndarray) -> np.ndarray:
+        """(4, 2) raw (low, high) of each joint's angle limits."""
+        lo = self.to_raw(np.asarray(limits_rad)[:, 0])
+        hi = self.to_raw(np.asarray(limits_rad)[:, 1])
+        return np.stack([np.minimum(lo, hi), np.maximum(lo, hi)], axis=1)
+
+
+class ServoBus:
+    def __init__(self, port: str, profile: ServoProfile, ids: tuple[int, ...] = DEFAULT_IDS, baud: int = 1_000_000):
+        if profile.protocol is None or profile.control is None:
+            raise ValueError(f"servo profile {profile.name}: a PWM servo has no bus; use a Dynamixel profile")
+        self.port_name = port
+        self.profile = profile
+        self.table = profile.control
+        self.ids = tuple(ids)
+        self.baud = baud
+        self.port = None
+        self.packet = None
+        self.errors = 0  # consecutive failed transactions
+        self.alerts: set[int] = set()  # servos that flagged a hardware error
+
+    # connection -------------------------------------------------------------------------------------
+    def connect(self) -> "ServoBus":
+        from dynamixel_sdk import PacketHandler, PortHandler
+
+        port = PortHandler(self.port_name)
+        try:
+            opened = port.openPort() and port.setBaudRate(self.baud)
+        except Exception as e:  # pyserial raises its own SerialException
+            raise BusError(f"port {self.port_name}: cannot open ({e})") from None
+        if not opened:
+            raise BusError(f"port {self.port_name}: cannot open at {self.baud} baud")
+        self.port = port
+        self.packet = PacketHandler(self.profile.protocol)
+        return self
+
+    def close(self) -> None:
+        if self.port is not None:
+            self.port.closePort()
+            self.port = None
+
+    def __enter__(self) -> "ServoBus":
+        return self.connect()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # checked transactions -------------------------------------------------------------------------
+    def _check(self, servo_id: int, what: str, result: int, error: int) -> None:
+        from dynamixel_sdk import COMM_SUCCESS
+
+        if result != COMM_SUCCESS:
+            self.errors += 1
+            raise BusError(f"servo {servo_id}: {what}: {self.packet.getTxRxResult(result)}")
+        self.errors = 0
+        if self.profile.protocol == 2.0 and error & 0x80:
+            self.alerts.add(servo_id)  # hardware error status is set; read it with state()
+            error &= 0x7F
+        if error:
+            raise ServoFault(f"servo {servo_id}: {what}: {self.packet.getRxPacketError(error)} (error byte {error:#04x})")
+
+    def ping(self, servo_id: int) -> int:
+        """The servo's model number."""
+        model, result, error = self.packet.ping(self.port, servo_id)
+        self._check(servo_id, "ping", result, error)
+        return model
+
+    def read(self, servo_id: int, addr: int, size: int) -> int:
+        fn = {1: self.packet.read1ByteTxRx, 2: self.packet.read2ByteTxRx, 4: self.packet.read4ByteTxRx}[size]
+        value, result, error = fn(self.port, servo_id, addr)
+        self._check(servo_id, f"read {addr}", result, error)
+        return value
+
+    def write(self, servo_id: int, addr: int, value: int, size: int) -> None:
+        fn = {1: self.packet.write1ByteTxRx, 2: self.packet.write2ByteTxRx, 4: self.packet.write4ByteTxRx}[size]
+        result, error = fn(self.port, servo_id, addr, int(value))
+        self._check(servo_id, f"write {addr}", result, error)
+
+    # the robot's needs ----------------------------------------------------------------------------
+    def models(self) -> dict[int, int]:
+        return {i: self.ping(i) for i in self.ids}
+
+    def torque(self, on: bool) -> None:
+        for i in self.ids:
+            self.write(i, self.table.torque_enable, int(on), 1)
+
+    def torque_off_quietly(self) -> None:
+        """Best effort, for shutdown paths: every servo is tried, errors are swallowed."""
+        if self.port is None:
+            return
+        for i in self.ids:
+            try:
+                self.write(i, self.table.torque_enable, 0, 1)
+            except (BusError, ServoFault):
+                pass
+
+    def write_limits(self, raw_limits: np.ndarray) -> None:
+        """Joint limits into EEPROM (CW/CCW angle limits); torque goes off first, as EEPROM requires."""
+        self.torque(False)
+        for i, (lo, hi) in zip(self.ids, np.asarray(raw_limits, dtype=int)):
+            self.write(i, self.table.cw_limit, int(lo), 2)
+            self.write(i, self.table.ccw_limit, int(hi), 2)
+
+    def read_limits(self) -> dict[int, tuple[int, int]]:
+        return {i: (self.read(i, self.table.cw_limit, 2), self.read(i, self.table.ccw_limit, 2)) for i in self.ids}
+
+    def sync_goal(self, raw: np.ndarray) -> None:
+        """All goal positions in one SYNC_WRITE packet."""
+        from dynamixel_sdk import COMM_SUCCESS, DXL_HIBYTE, DXL_LOBYTE, GroupSyncWrite
+
+        group = GroupSyncWrite(self.port, self.packet, self.table.goal_position, 2)
+        for i, value in zip(self.ids, np.asarray(raw, dtype=int)):
+            value = int(value)
+            if not group.addParam(i, [DXL_LOBYTE(value), DXL_HIBYTE(value)]):
+                raise BusError(f"servo {i}: sync write: cannot add goal {value}")
+        result = group.txPacket()
+        if result != COMM_SUCCESS:
+            self.errors += 1
+            raise BusError(f"sync write: {self.packet.getTxRxResult(result)}")
+        self.errors = 0
+
+    def state(self, servo_id: int) -> ServoState:
+        t = self.table
+        hw = self.read(servo_id, t.hardware_error, 1) if t.hardware_error is not None else 0
+        return ServoState(servo_id, self.read(servo_id, t.present_position, 2), self.read(servo_id, t.present_load, 2),
+                          self.read(servo_id, t.present_voltage, 1) / 10.0, self.read(servo_id, t.present_temperature, 1),
+                          hw)
+
+    def states(self) -> list[ServoState]:
+        return [self.state(i) for i in self.ids]
+
+    def positions(self) -> np.ndarray:
+        return np.array([self.read(i, self.table.present_position, 2) for i in self.ids])
+
+
+def ramp(start: np.ndarray, goal: np.ndarray, max_step: float) -> np.ndarray:
+    """Waypoints from start to goal (..., 4) with no joint moving more than max_step per waypoint."""
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    n = max(1, int(math.ceil(np.max(np.abs(goal - start)) / max_step)))
+    f = np.arange(1, n + 1)[:, None] / n
+    return start[None] + f * (goal - start)[None]

@@ -1,0 +1,67 @@
+"""An emulated world for the hardware stack: the servo emulator's goals drive the simulator, and a
+synthetic camera renders the marker where the emulated robot went. Test support only."""
+from __future__ import annotations
+
+import numpy as np
+
+from hardware.camera import synthetic_frame
+from hardware.emulator import SYNC_WRITE, ServoEmulator
+from hardware.servo import JointMap
+from learning.sim.crawler import Crawler
+from learning.sim.media import medium
+from learning.sim.morphology import Morphology
+
+PX_PER_CM = 8.0
+START_PX = (120.0, 240.0)
+
+
+class EmulatedWorld:
+    """A FrameSource (still(), close()) and a Reset (reset(), close()) in one."""
+
+    def __init__(self, emulator: ServoEmulator, morphology: Morphology, joint_map: JointMap):
+        self.emu = emulator
+        self.map = joint_map
+        self.crawler = Crawler(morphology, medium("poppy"))
+        self.x_cm = 0.0
+        self.mark = 0
+        self.calls = 0
+        self.hide_marker_at: set[int] = set()  # still() calls that show no marker
+        self.moved: list[float] = []
+        self.on_reset = None  # fault injection: called with the trial number
+
+    def goals_since_mark(self) -> np.ndarray:
+        out = []
+        for packet in self.emu.wire[self.mark:]:
+            if packet[7] != SYNC_WRITE:
+                continue
+            body = packet[8:-2]
+            size = body[2] | (body[3] << 8)
+            goals = {}
+            for i in range(4, len(body), size + 1):
+                goals[body[i]] = body[i + 1] | (body[i + 2] << 8)
+            out.append([goals[i] for i in self.map.ids])
+        self.mark = len(self.emu.wire)
+        return np.array(out)
+
+    def still(self) -> np.ndarray:
+        n = self.calls
+        self.calls += 1
+        goals = self.goals_since_mark()
+        if n % 2 == 1 and len(goals) > 2:  # after a trial: the trajectory's goals (and the closing one)
+            q = self.map.to_rad(goals[:-1])
+            q = np.clip(q, self.crawler.limits[:, 0], self.crawler.limits[:, 1])
+            dx = float(self.crawler.simulate(q[None]).reward[0])
+            self.x_cm += dx
+            self.moved.append(dx)
+        if n in self.hide_marker_at:
+            return synthetic_frame((-500.0, -500.0))
+        return synthetic_frame((START_PX[0] + PX_PER_CM * self.x_cm, START_PX[1]), side_px=60.0,
+                               rng=np.random.default_rng(n))
+
+    def reset(self, trial: int) -> None:
+        self.x_cm = 0.0
+        if self.on_reset is not None:
+            self.on_reset(trial)
+
+    def close(self) -> None:
+        pass
