@@ -23,3 +23,44 @@ def parameters_markdown() -> str:
         default = r["default"] if r["default"] != () else "(empty)"
         lines.append(f"| `{r['parameter']}` | {r['unit']} | {default} | {r['range']} | {r['help']} |")
     return "\n".join(lines) + "\n"
+
+
+def fins_figure(path) -> None:
+    """docs/fins.png: the four fins of the library side by side, at the default body width."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from chelonia.design import CrawlerDesign
+    from fins.library import LETTERS, LIBRARY, describe
+    from fins.mount import RIVETS
+
+    fig, axes = plt.subplots(1, 4, figsize=(13, 2.9))
+    for ax, name in zip(axes, LIBRARY):
+        fin = CrawlerDesign().with_fin(name).fin_outline()
+        p = np.vstack([fin.points, fin.points[:1]])
+        ax.fill(p[:, 0], p[:, 1], color="#b5651d", alpha=0.35)
+        ax.plot(p[:, 0], p[:, 1], color="#7a4010", lw=1)
+        for x, y in RIVETS:
+            ax.add_patch(plt.Circle((x, y), 2.15, fill=False, color="k", lw=0.8))
+        ax.set_aspect("equal")
+        ax.set_title(describe(name).split(",")[0].replace(f"{LETTERS[name]}  ", f"{LETTERS[name]}: "), fontsize=9)
+        ax.text(0.02, 0.02, f"area {fin.area_mm2 / 100:.1f} cm²  AR {fin.aspect_ratio:.2f}", transform=ax.transAxes,
+                fontsize=8)
+        ax.set_xlabel("span (mm)", fontsize=8)
+        ax.tick_params(labelsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, metadata={"Software": None})
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    import sys
+    from pathlib import Path
+
+    docs = Path(__file__).resolve().parent.parent / "docs"
+    (docs / "parameters.md").write_text(parameters_markdown())
+    fins_figure(docs / "fins.png")
+    sys.stdout.write(f"wrote {docs / 'parameters.md'} and {docs / 'fins.png'}\n")

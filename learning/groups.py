@@ -15,10 +15,12 @@ Modes:
   time step (sum_n rho_nt = 1), an inner loop
   that stops when M changes by less than 0.01 or after 20 passes, and the "anti-convergence" factor
   1.5 (sampling W multiplied, tau divided by it).
-- "consistent" (default): weights scaled so each elite step counts once (sum = N_best T), so the
+- "consistent": weights scaled so each elite step counts once (sum = N_best T), so the
   Gamma shape of tau and the data terms agree; the inner loop runs until the variational bound
   converges; optional reuse of the best earlier rollouts. alpha, tau and W carry over between
   iterations in both modes.
+The default is "faithful": in benchmarks/learning.py it learns faster than "consistent" on every
+objective (the consistent posterior trusts 200 weighted steps and shrinks exploration early).
 """
 from __future__ import annotations
 
@@ -42,7 +44,7 @@ class GroupsConfig:
     rank: int = 1
     rollouts: int = 20
     best: int | None = None  # elite rollouts; None: half of them (the paper's 10 of 20)
-    mode: str = "consistent"
+    mode: str = "faithful"  # the benchmarks' winner (benchmarks/results.md); "consistent" is the other
     transform: str = "exp"
     exp_h: float = 10.0
     init_std: float = 0.15  # initial exploration: std of each coefficient, rad (tau_0 = 1/init_std^2)

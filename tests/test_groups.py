@@ -35,7 +35,7 @@ def test_shapes_for_mixed_group_sizes(groups):
 
 
 def test_sampler_covariance_matches_the_model():
-    g = learner(RICH, groups=((0, 1), (2, 3)))
+    g = learner(RICH, groups=((0, 1), (2, 3)), mode="consistent")  # no anti-convergence factor
     rng = np.random.default_rng(3)
     g.post.Omega = rng.standard_normal((4, 3)) * 0.2
     g.post.tau_shape[:] = [1.0, 1.0]
@@ -104,7 +104,7 @@ def test_without_latents_the_m_update_is_weighted_ridge_regression():
 def test_bound_never_decreases_in_consistent_mode(rank):
     rng = np.random.default_rng(7)
     target = rng.standard_normal((4, 10)) * 0.3
-    g = learner(rank=rank, max_passes=60, tol=0.0)
+    g = learner(rank=rank, max_passes=60, tol=0.0, mode="consistent")
     f = quadratic(PAPER, target)
     for _ in range(4):
         theta = g.ask(rng)
@@ -122,7 +122,8 @@ def test_group_factors_are_recovered_from_synthetic_data():
     Z = rng.standard_normal((N, 2, 6))
     E = rng.standard_normal((N, 4, 6)) / np.sqrt(np.repeat(tau, 2))[None, :, None]
     theta = np.einsum("dk,nkj->ndj", W, Z) + E
-    g = learner(RICH, latent=2, rank=2, rollouts=N, best=N, transform="none", max_passes=400, tol=1e-10)
+    g = learner(RICH, latent=2, rank=2, rollouts=N, best=N, transform="none", max_passes=400, tol=1e-10,
+                mode="consistent")
     g.tell(theta, np.ones(N))
     est_tau = G.tau_mean(g.post)
     assert est_tau == pytest.approx(tau, rel=0.25)
@@ -194,4 +195,13 @@ def test_bad_input_raises_clear_errors():
         GroupsConfig(mode="fast")
     with pytest.raises(ValueError, match="every joint"):
         GroupsConfig(groups=((0, 1), (1, 2, 3)))
-    assert GroupsConfig(mode="faithful").factor == 1.5 and GroupsConfig().factor == 1.0
+    assert GroupsConfig(mode="faithful").factor == 1.5 and GroupsConfig(mode="consistent").factor == 1.0
+
+
+def test_faithful_mode_samples_with_the_anti_convergence_factor():
+    g = learner(mode="faithful")
+    g.post.Omega = np.full((4, 3), 0.1)
+    g.post.tau_shape[:] = 1.0
+    g.post.tau_rate[:] = 1 / 30.0
+    W, std = g.sampling()
+    assert np.allclose(W, 0.15) and np.allclose(std, np.sqrt(1.5 / 30.0))

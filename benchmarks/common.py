@@ -1,0 +1,57 @@
+"""Shared helpers of the benchmarks: timing, peak memory of a child process, tables."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+OUT = Path(__file__).resolve().parent / "out"
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def best_of(fn: Callable[[], Any], repeats: int = 3) -> float:
+    """The fastest of `repeats` runs (s): the least disturbed by a noisy machine."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+PEAK = ("\nimport resource as _r, sys as _s\n"
+        "_s.stderr.write('PEAK_KB %d\\n' % max(_r.getrusage(_r.RUSAGE_SELF).ru_maxrss, "
+        "_r.getrusage(_r.RUSAGE_CHILDREN).ru_maxrss))\n")
+
+
+def child_peak_mb(code: str, env: dict | None = None) -> tuple[float, str]:
+    """Run Python `code` in a fresh interpreter; (the peak resident memory of it and of its own
+    children, MB, reported by the child itself; its stdout)."""
+    proc = subprocess.run([sys.executable, "-c", code + PEAK], capture_output=True, text=True, cwd=ROOT,
+                          check=True, env=env)
+    kb = [int(line.split()[1]) for line in proc.stderr.splitlines() if line.startswith("PEAK_KB")]
+    return kb[-1] / 1024.0, proc.stdout
+
+
+def table(rows: list[dict[str, Any]], keys: list[str] | None = None) -> str:
+    if not rows:
+        return ""
+    keys = keys or list(rows[0])
+    out = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    for r in rows:
+        out.append("| " + " | ".join(_fmt(r.get(k)) for k in keys) + " |")
+    return "\n".join(out) + "\n"
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return "" if v is None else str(v)
+
+
+def save(name: str, data: dict[str, Any]) -> None:
+    OUT.mkdir(exist_ok=True)
+    (OUT / f"{name}.json").write_text(json.dumps(data, indent=2, default=float) + "\n")

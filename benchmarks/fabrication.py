@@ -1,0 +1,73 @@
+"""Fabrication: time to render the default design's body (all files) and fins, to run the checks,
+and to build the four horns and the coupon; our print-time estimate beside PrusaSlicer's."""
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+from benchmarks.common import best_of, save, table
+
+
+def run(quick: bool = False) -> dict:
+    from chelonia.body import body_sheet, sheet_rules
+    from chelonia.design import CrawlerDesign
+    from fins.sheet import fin_sheet
+    from hardware.horns import build_horns, horn_spec_of, print_minutes
+    from laminate.export import render_sheet
+
+    d = CrawlerDesign()
+    bed = (d.cut.bed_width_mm, d.cut.bed_height_mm)
+    reps = 2 if quick else 5
+    render_body = best_of(lambda: render_sheet(body_sheet(d), d.cut.kerf_mm, d.hinge.min_ligament_mm, bed, "b"), reps)
+    geometry_body = best_of(lambda: render_sheet(body_sheet(d), d.cut.kerf_mm, d.hinge.min_ligament_mm, bed, "b",
+                                                 write=False), reps)
+    sheet = body_sheet(d)
+    r = render_sheet(sheet, d.cut.kerf_mm, d.hinge.min_ligament_mm, bed, "b", write=False)
+    from laminate.checks import run_checks
+    from laminate.passes import plan_passes
+
+    passes = plan_passes(sheet, d.cut.kerf_mm)
+    checks = best_of(lambda: run_checks(passes, r.paths, d.hinge.min_ligament_mm, bed), reps)
+    fins = best_of(lambda: render_sheet(fin_sheet(d.fin_outline(), d.stack_model(), sheet_rules(d), "A"),
+                                        d.cut.kerf_mm, d.hinge.min_ligament_mm, bed, "f"), reps)
+    spec = horn_spec_of(d)
+    horns = best_of(lambda: build_horns(spec), reps)
+    rows = [
+        {"what": "body sheet: geometry, 6 DXF + SVG, checks", "seconds": render_body, "goal": "< 1 s"},
+        {"what": "body sheet without writing files", "seconds": geometry_body, "goal": ""},
+        {"what": "body checks alone", "seconds": checks, "goal": ""},
+        {"what": "fin sheet: 6 DXF + SVG, checks", "seconds": fins, "goal": ""},
+        {"what": "4 horns + coupon (manifold3d, checks, STL)", "seconds": horns, "goal": ""},
+    ]
+    slicer_rows = []
+    slicer = shutil.which("prusa-slicer")
+    if slicer:
+        hs = build_horns(spec)
+        with tempfile.TemporaryDirectory() as tmp:
+            for part in hs.parts[:1] + hs.parts[-1:]:
+                stl = Path(tmp) / part.file
+                stl.write_bytes(part.stl)
+                gcode = stl.with_suffix(".gcode")
+                subprocess.run([slicer, "--export-gcode", "--output", str(gcode), str(stl)], capture_output=True,
+                               check=True, timeout=300)
+                m = re.search(r"estimated printing time \(normal mode\) = (?:(\d+)h )?(?:(\d+)m )?(\d+)s",
+                              gcode.read_text())
+                h, mi, s = (int(g) if g else 0 for g in m.groups())
+                theirs = h * 60 + mi + s / 60
+                ours = print_minutes(part.volume_mm3, part.file)
+                slicer_rows.append({"part": part.file, "ours_min": ours, "prusa_slicer_min": theirs,
+                                    "ratio_ours_to_slicer": ours / theirs})
+    md = "### Fabrication\n\n" + table(rows) + "\n"
+    md += f"Body render / 1 s goal: {render_body:.2f}; file writing is {1 - geometry_body / render_body:.0%} of it.\n\n"
+    if slicer_rows:
+        md += "Print-time estimate beside PrusaSlicer 2.5's (default profile):\n\n" + table(slicer_rows) + "\n"
+    data = {"rows": rows, "slicer": slicer_rows}
+    save("fabrication", data)
+    return {"markdown": md, **data}
+
+
+if __name__ == "__main__":
+    print(run()["markdown"])

@@ -1,0 +1,85 @@
+"""The simulator: rollouts per second (H = 20 and 200, float64 and float32) at default fidelity,
+the accuracy/speed trade-off of the fin elements and sub-steps against a high-fidelity setting,
+and peak memory."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from benchmarks.common import child_peak_mb, save, table
+
+REFERENCE = {"substeps": 16, "fin_grid": (24, 12)}
+
+
+def trajectories(H: int, seed: int = 0):
+    from learning.envs import make
+    from learning.runner import policy_for
+
+    policy = policy_for(make("sim:poppy"))
+    return policy.trajectories(np.random.default_rng(seed).normal(0.0, 0.2, (H, 4, 10)))
+
+
+def rate(config: dict, H: int, medium: str = "poppy", repeats: int = 3) -> float:
+    from learning.sim.crawler import Crawler, SimConfig
+    from learning.sim.media import medium as get
+    from learning.sim.morphology import default_morphology
+
+    c = Crawler(default_morphology(), get(medium), SimConfig(**config))
+    q = trajectories(H)
+    c.simulate(q[:2], np.random.default_rng(0))  # compile and warm up
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        c.simulate(q, np.random.default_rng(0))
+        best = min(best, time.perf_counter() - t0)
+    return H / best
+
+
+def run(quick: bool = False) -> dict:
+    from learning.sim.crawler import Crawler, SimConfig
+    from learning.sim.media import medium
+    from learning.sim.morphology import default_morphology
+
+    reps = 2 if quick else 3
+    speed = []
+    for H in (20, 200):
+        for dtype in ("float64", "float32"):
+            speed.append({"H": H, "dtype": dtype, "rollouts_per_s": rate({"dtype": dtype}, H, repeats=reps)})
+    speed.append({"H": 200, "dtype": "float64 (desert: heterogeneous, disturbed)",
+                  "rollouts_per_s": rate({}, 200, "desert", repeats=reps)})
+    m = default_morphology()
+    q = trajectories(100 if quick else 200, seed=1)
+    ref = Crawler(m, medium("poppy"), SimConfig(**REFERENCE)).simulate(q).reward
+    scale = float(np.mean(np.abs(ref)))
+    trade = []
+    for sub in (1, 2, 4):
+        for grid in ((3, 3), (4, 4), (5, 4), (6, 6), (8, 8)):
+            cfg = {"substeps": sub, "fin_grid": grid}
+            r = Crawler(m, medium("poppy"), SimConfig(**cfg)).simulate(q).reward
+            elements = len(Crawler(m, medium("poppy"), SimConfig(**cfg)).fin_pts)
+            err = np.abs(r - ref) / scale
+            trade.append({"substeps": sub, "fin grid": f"{grid[0]}x{grid[1]}", "elements/fin": elements,
+                          "mean error vs reference": float(err.mean()), "p90 error": float(np.percentile(err, 90)),
+                          "rollouts_per_s (H=200)": rate(cfg, 200, repeats=1 if quick else 2),
+                          "default": "yes" if (sub, grid) == (SimConfig().substeps, SimConfig().fin_grid) else ""})
+    peak, _ = child_peak_mb("import numpy as np; from benchmarks.sim import trajectories; "
+                            "from learning.sim.crawler import Crawler; from learning.sim.media import medium; "
+                            "from learning.sim.morphology import default_morphology; "
+                            "Crawler(default_morphology(), medium('poppy')).simulate(trajectories(200))")
+    base, _ = child_peak_mb("import numpy, numba, learning.sim.crawler")
+    default = next(r for r in trade if r["default"])
+    md = ("### Simulator\n\n" + table(speed)
+          + f"\nAccuracy against substeps {REFERENCE['substeps']}, fin grid "
+            f"{REFERENCE['fin_grid'][0]}x{REFERENCE['fin_grid'][1]} (mean |reward| {scale:.2f} cm):\n\n"
+          + table(trade)
+          + f"\nGoal >= 1000 rollouts/s at H = 200 within 1 %: default fidelity gives "
+            f"{default['rollouts_per_s (H=200)']:.0f} rollouts/s at {default['mean error vs reference']:.1%} mean error. "
+          f"Peak memory of a 200-rollout batch: {peak:.0f} MB ({base:.0f} MB of it is the interpreter, numpy and numba).\n")
+    data = {"speed": speed, "tradeoff": trade, "peak_mb": peak, "baseline_mb": base}
+    save("sim", data)
+    return {"markdown": md, **data}
+
+
+if __name__ == "__main__":
+    print(run()["markdown"])
