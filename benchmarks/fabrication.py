@@ -57,7 +57,7 @@ def run(quick: bool = False) -> dict:
                               gcode.read_text())
                 h, mi, s = (int(g) if g else 0 for g in m.groups())
                 theirs = h * 60 + mi + s / 60
-                ours = print_minutes(part.volume_mm3, part.file)
+                ours = print_minutes(part.volume_mm3, part.height_mm)
                 slicer_rows.append({"part": part.file, "ours_min": ours, "prusa_slicer_min": theirs,
                                     "ratio_ours_to_slicer": ours / theirs})
     md = "### Fabrication\n\n" + table(rows) + "\n"

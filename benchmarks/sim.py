@@ -53,16 +53,17 @@ def run(quick: bool = False) -> dict:
     ref = Crawler(m, medium("poppy"), SimConfig(**REFERENCE)).simulate(q).reward
     scale = float(np.mean(np.abs(ref)))
     trade = []
-    for sub in (1, 2, 4):
-        for grid in ((3, 3), (4, 4), (5, 4), (6, 6), (8, 8)):
-            cfg = {"substeps": sub, "fin_grid": grid}
-            r = Crawler(m, medium("poppy"), SimConfig(**cfg)).simulate(q).reward
-            elements = len(Crawler(m, medium("poppy"), SimConfig(**cfg)).fin_pts)
-            err = np.abs(r - ref) / scale
-            trade.append({"substeps": sub, "fin grid": f"{grid[0]}x{grid[1]}", "elements/fin": elements,
-                          "mean error vs reference": float(err.mean()), "p90 error": float(np.percentile(err, 90)),
-                          "rollouts_per_s (H=200)": rate(cfg, 200, repeats=1 if quick else 2),
-                          "default": "yes" if (sub, grid) == (SimConfig().substeps, SimConfig().fin_grid) else ""})
+    settings = [(sub, grid, "midpoint") for sub in (1, 2, 3, 4) for grid in ((3, 3), (4, 4), (5, 4), (6, 6), (8, 8))]
+    settings += [(1, (5, 4), "gauss2"), (1, (6, 6), "gauss2")]
+    for sub, grid, quad in settings:
+        cfg = {"substeps": sub, "fin_grid": grid, "quadrature": quad}
+        crawler = Crawler(m, medium("poppy"), SimConfig(**cfg))
+        err = np.abs(crawler.simulate(q).reward - ref) / scale
+        trade.append({"substeps": sub, "quadrature": quad, "fin grid": f"{grid[0]}x{grid[1]}",
+                      "elements/fin": len(crawler.fin_pts), "mean error vs reference": float(err.mean()),
+                      "p90 error": float(np.percentile(err, 90)),
+                      "rollouts_per_s (H=200)": rate(cfg, 200, repeats=1 if quick else 2),
+                      "default": "yes" if SimConfig(**cfg) == SimConfig() else ""})
     peak, _ = child_peak_mb("import numpy as np; from benchmarks.sim import trajectories; "
                             "from learning.sim.crawler import Crawler; from learning.sim.media import medium; "
                             "from learning.sim.morphology import default_morphology; "

@@ -46,6 +46,15 @@ def _part(name: str, d: CrawlerDesign, outline, circles: tuple[Circle, ...], hin
     return Part(name, material, circles, tuple(hinges), tuple(labels))
 
 
+def _bay_stations(a: float, b: float, d: CrawlerDesign) -> tuple[float, ...]:
+    """Where the bay's rivet holes go along one side: near both ends, or once in the middle when
+    the side is too short for two holes with a full ligament between them."""
+    i = BAY_HOLE_INSET_MM
+    if (b - a) - 2 * i >= mount.RIVET_HOLE_MM + d.hinge.min_ligament_mm:
+        return (a + i, b - i)
+    return ((a + b) / 2.0,)
+
+
 def tie_length_mm(upturn_deg: float) -> float:
     """Cord length between the tie holes that holds the flap at `upturn_deg` (law of cosines)."""
     a = b = TIE_ARM_MM
@@ -63,8 +72,8 @@ def body_plate(d: CrawlerDesign) -> Part:
         pattern = tuple((hy, -hx) for hx, hy in s.mount_holes)
         circles += mounting_holes(pattern, s.mount_hole_mm, at=(sx, side * sy), mirror=side < 0)
     x0, y0, x1, y1 = p.bay.bounds
-    i = BAY_HOLE_INSET_MM
-    circles += [Circle(x, y, mount.RIVET_HOLE_MM) for x in (x0 + i, x1 - i) for y in (y0 + i, y1 - i)]
+    if x1 > x0 and y1 > y0:
+        circles += [Circle(x, y, mount.RIVET_HOLE_MM) for x in _bay_stations(x0, x1, d) for y in _bay_stations(y0, y1, d)]
     for yy in (half / 2.0, -half / 2.0):
         circles += [Circle(p.hinge_x - TIE_ARM_MM, yy, TIE_HOLE_MM), Circle(p.hinge_x + TIE_ARM_MM, yy, TIE_HOLE_MM)]
     outline = p.outline

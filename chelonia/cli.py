@@ -274,6 +274,7 @@ def _dry_run(tag: Optional[str], algo: str, rollouts: int, seed: int, json_out: 
     from hardware.servo import JointMap
     from learning.algos import make_algorithm
     from learning.runner import policy_for
+    from learning.sim.morphology import JOINTS
 
     if not tag:
         raise UserError("learn --dry-run: name a design TAG")
@@ -293,9 +294,8 @@ def _dry_run(tag: Optional[str], algo: str, rollouts: int, seed: int, json_out: 
     raw = jm.to_raw(loop)
     limits = jm.raw_limits(np.asarray(m.limits_rad))
     if json_out:
-        print_json({"design": d.tag, "profile": d.servo.profile, "joints": list(m.neutral_rad and
-                    ("fin_left", "fin_right", "base_left", "base_right")), "limits_raw": limits.tolist(),
-                    "trajectories_raw": raw.tolist()})
+        print_json({"design": d.tag, "profile": d.servo.profile, "joints": list(JOINTS),
+                    "limits_raw": limits.tolist(), "trajectories_raw": raw.tolist()})
         return
     console.print(f"dry run of {d.tag} ({d.servo.profile}): raw limits {limits.tolist()}")
     for i, traj in enumerate(raw[:3]):

@@ -389,6 +389,10 @@ def _check_consistency(d: CrawlerDesign) -> None:
         if not ((w <= bed_w and hgt <= bed_h) or (hgt <= bed_w and w <= bed_h)):
             raise DesignError(f"cut.bed_height_mm = {bed_h:g}: the {sheet} sheet is {w:.0f} x {hgt:.0f} mm; "
                               f"must be >= {hgt:.0f} mm for a {bed_w:g} mm wide bed (or make the design smaller)")
+    wall_gap = planview.wall_mm(d) / 2.0 - max(abs(y) for _, y in servo.mount_holes) - servo.mount_hole_mm / 2.0
+    if h.width_mm / 2.0 + h.min_ligament_mm > wall_gap + 1e-9:
+        raise DesignError(f"hinge.width_mm = {h.width_mm:g}: the wall hinges would reach the fin servo's holes; "
+                          f"must be <= {2 * (wall_gap - h.min_ligament_mm):.2f} mm for the {servo.name}")
     hit = planview.collision_angle(d)
     if hit is not None:
         raise DesignError(f"arm.length_mm = {a.length_mm:g}: at base angle {hit:+.0f}° the fin servo or fin "

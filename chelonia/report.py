@@ -112,8 +112,13 @@ def _figure():
 
 
 def _png(fig) -> bytes:
+    """The figure as PNG bytes; the figure is closed."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight", metadata={"Software": None})
+    plt.close(fig)
     return buf.getvalue()
 
 
@@ -134,10 +139,7 @@ def plot_curves(c: Comparison) -> bytes:
         ax.set_ylabel("mean-policy reward (cm)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    out = _png(fig)
-    plt.close(fig)
-    return out
+    return _png(fig)
 
 
 def plot_last(c: Comparison) -> bytes:
@@ -155,10 +157,7 @@ def plot_last(c: Comparison) -> bytes:
     ax.set_ylabel("last-iteration mean-policy reward (cm)")
     ax.set_title("last iteration: mean ± std over sessions")
     ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    out = _png(fig)
-    plt.close(fig)
-    return out
+    return _png(fig)
 
 
 def plot_transfer(c: Comparison) -> bytes | None:
@@ -178,10 +177,7 @@ def plot_transfer(c: Comparison) -> bytes | None:
     ax.set_title("transfer: each iteration's mean policy executed elsewhere")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    out = _png(fig)
-    plt.close(fig)
-    return out
+    return _png(fig)
 
 
 def plot_fins(c: Comparison) -> bytes:
@@ -198,10 +194,7 @@ def plot_fins(c: Comparison) -> bytes:
         ax.text(0.02, 0.02, f"area {fin.area_mm2 / 100:.1f} cm²\nspan {fin.span_mm:.0f} mm\nAR {fin.aspect_ratio:.2f}",
                 transform=ax.transAxes, fontsize=7, va="bottom")
         ax.tick_params(labelsize=6)
-    fig.tight_layout()
-    out = _png(fig)
-    plt.close(fig)
-    return out
+    return _png(fig)
 
 
 # the page -----------------------------------------------------------------------------------------

@@ -158,6 +158,7 @@ class HornPart:
     file: str
     stl: bytes
     volume_mm3: float
+    height_mm: float
     genus: int
     checks: tuple[tuple[str, bool, str], ...]
 
@@ -179,19 +180,16 @@ class HornSet:
                 f"{LAYER_S:g} s per {LAYER_MM:g} mm layer, plus {WARMUP_S / 60:.1f} min of heat-up per print "
                 f"(PLA, 0.2 mm layers, solid parts); slice the STLs for your printer's own estimate.")
         return [{"file": f"horns/{p.file}", "volume_mm3": p.volume_mm3, "mass_g": p.mass_g,
-                 "print_min": print_minutes(p.volume_mm3, p.file), "estimate_note": note} for p in self.parts]
+                 "print_min": print_minutes(p.volume_mm3, p.height_mm), "estimate_note": note} for p in self.parts]
 
     def checks(self) -> list[dict[str, Any]]:
         return [{"name": f"{p.file}: {name}", "ok": ok, "detail": detail, "where": []}
                 for p in self.parts for name, ok, detail in p.checks]
 
 
-_HEIGHTS: dict[str, float] = {}
-
-
-def print_minutes(volume_mm3: float, file: str) -> float:
-    height = _HEIGHTS.get(file, 4.0)
-    return (volume_mm3 / PRINT_RATE_MM3_S + (height / LAYER_MM) * LAYER_S + WARMUP_S) / 60.0
+def print_minutes(volume_mm3: float, height_mm: float) -> float:
+    """Estimated print time of one part: deposition, layer changes and heat-up."""
+    return (volume_mm3 / PRINT_RATE_MM3_S + (height_mm / LAYER_MM) * LAYER_S + WARMUP_S) / 60.0
 
 
 def mesh_of(solid: Manifold) -> trimesh.Trimesh:
@@ -267,9 +265,9 @@ def build_horn(spec: HornSpec, joint: str) -> HornPart:
     if bad:
         raise HornError(f"horn for {joint} fails check {bad[0]}")
     file = f"horn-{joint}.stl"
-    _HEIGHTS[file] = spec.plate_mm + spec.laminate_mm
     mesh = mesh_of(solid)
-    return HornPart(joint, file, stl_bytes(mesh), float(solid.volume()), solid.genus(), tuple(checks))
+    return HornPart(joint, file, stl_bytes(mesh), float(solid.volume()), spec.plate_mm + spec.laminate_mm,
+                    solid.genus(), tuple(checks))
 
 
 def build_coupon(spec: HornSpec) -> HornPart:
@@ -278,9 +276,8 @@ def build_coupon(spec: HornSpec) -> HornPart:
     bad = [f"{name}: {detail}" for name, ok, detail in checks if not ok]
     if bad:
         raise HornError(f"coupon fails check {bad[0]}")
-    _HEIGHTS["coupon.stl"] = spec.plate_mm
-    return HornPart("coupon", "coupon.stl", stl_bytes(mesh_of(solid)), float(solid.volume()), solid.genus(),
-                    tuple(checks))
+    return HornPart("coupon", "coupon.stl", stl_bytes(mesh_of(solid)), float(solid.volume()), spec.plate_mm,
+                    solid.genus(), tuple(checks))
 
 
 def horn_spec_of(design) -> HornSpec:

@@ -14,7 +14,9 @@ from shapely.geometry.base import BaseGeometry
 from laminate.geometry import EMPTY, MITRE, ROUND, BufferStyle, Laminate, clean, polygons
 from laminate.materials import Stack
 
-CIRCLE_SEGMENTS = 64  # polygon resolution of round holes for geometry checks (DXF keeps true circles)
+CIRCLE_SEGMENTS = 64
+RELEASE_MARGIN_MM = 0.5  # the widest kerf a release cut may have (cut.kerf_mm <= 0.5)
+KERF_PROBES_MM = (0.01, 0.02, 0.035, 0.05, 0.1, 0.2, 0.35)  # release widths a bridge is tried against  # polygon resolution of round holes for geometry checks (DXF keeps true circles)
 
 
 @dataclass(frozen=True)
@@ -117,9 +119,10 @@ def jig_holes(sheet: Polygon, diameter_mm: float = 5.0, inset_mm: float = 7.5) -
 def supports(outline: BaseGeometry, frame: BaseGeometry, gap_mm: float, width_mm: float,
              count: int = 4) -> BaseGeometry:
     """Bridges of `width_mm` across the gap that hold each part in the web `frame` until the
-    release cut: `count` per part (more on long outlines, one per 150 mm), evenly spaced along
-    the outline, each square to it. A bridge that would sit on a corner, not reach the web (in a
-    notch of the outline) or cross the part is slid along the outline to the next place that works."""
+    release cut (returned without the part itself): `count` per part (more on long outlines, one
+    per 150 mm), evenly spaced along the outline, each square to it. A bridge that would sit on a
+    corner, not reach the web (in a notch of the outline) or cross the part is slid along the
+    outline to the next place that works."""
     out = []
     for poly in polygons(outline):
         ring = orient(poly, sign=1.0).exterior
@@ -132,12 +135,15 @@ def supports(outline: BaseGeometry, frame: BaseGeometry, gap_mm: float, width_mm
             for k in range(0, 40):
                 d = (d0 + (k // 2 + 1) * (1 if k % 2 else -1) * 1.5 * (k > 0)) % ring.length
                 bar = _bridge(ring, d, gap_mm, width_mm)
-                outside = polygons(bar.difference(poly)) if bar is not None else []
+                # one piece outside the part, however wide the release cut (up to 0.5 mm) that severs it
+                outside = polygons(bar.difference(poly.buffer(RELEASE_MARGIN_MM))) if bar is not None else []
                 if len(outside) == 1 and outside[0].intersects(frame) and \
+                        all(len(polygons(bar.difference(poly.buffer(m)))) == 1 for m in KERF_PROBES_MM) and \
                         bar.intersection(poly).area < width_mm * 0.6 and \
                         all(abs(d - c) > 3 * width_mm for c in chosen):
                     chosen.append(d)
-                    out.append(bar)
+                    # the bridge outside the part; a sliver cut off where it grazes the outline is dropped
+                    out += [g for g in polygons(bar.difference(poly)) if g.intersects(frame)]
                     break
     return clean(shapely.union_all(out)) if out else EMPTY
 

@@ -99,9 +99,15 @@ class Power:
 
 
 @dataclass(frozen=True)
-class CmaConfig:
+class SearchConfig:
+    """A population size and the initial search spread (rad per coefficient, as GrouPS's)."""
+
     rollouts: int = 20
     init_std: float = 0.15
+
+
+class CmaConfig(SearchConfig):
+    pass
 
 
 @dataclass
@@ -169,10 +175,8 @@ class Cma:
             self.told.append((flat, f))
 
 
-@dataclass(frozen=True)
-class RandomConfig:
-    rollouts: int = 20
-    init_std: float = 0.15
+class RandomConfig(SearchConfig):
+    pass
 
 
 @dataclass

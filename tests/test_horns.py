@@ -82,7 +82,7 @@ def test_apothem_check_catches_a_hole_sized_by_its_corners():
 
 
 def test_print_estimate_grows_with_volume():
-    assert print_minutes(2000, "x") > print_minutes(1000, "x") > 0
+    assert print_minutes(2000, 4.0) > print_minutes(1000, 4.0) > print_minutes(1000, 2.0) > 0
 
 
 @pytest.mark.parametrize("sets,needle", [

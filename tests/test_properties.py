@@ -1,5 +1,7 @@
 """Property tests over the parameter space: every accepted design passes every check; every
 rejected one raises DesignError (never another exception)."""
+import os
+
 from hypothesis import HealthCheck, Phase, assume, given, settings
 from hypothesis import strategies as st
 
@@ -44,12 +46,17 @@ def accepted_or_design_error(assign):
 def assert_all_checks_pass(d):
     body, fins = _render_sheets(d)
     failures = [c.message("body") for c in body.failures()] + [c.message("fins") for c in fins.failures()]
-    assert not failures, (d.diff(CrawlerDesign()), failures)
+    changed = {k: v for k, v, _ in d.diff(CrawlerDesign())}
+    assert not failures, f"accepted design {changed} fails: {failures}"
 
 
-# no shrinking: each example renders two sheets, and a failure prints its full parameter set
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow],
-          phases=(Phase.explicit, Phase.reuse, Phase.generate))
+# derandomized, so CI sees the same examples every run; no shrinking: each example renders two
+# sheets, and a failure prints its full parameter set. CHELONIA_EXPLORE=N draws N fresh examples.
+EXPLORE = int(os.environ.get("CHELONIA_EXPLORE", "0"))
+
+
+@settings(max_examples=EXPLORE or 40, deadline=None, suppress_health_check=[HealthCheck.too_slow],
+          phases=(Phase.explicit, Phase.reuse, Phase.generate), derandomize=not EXPLORE)
 @given(designs)
 def test_anywhere_in_the_box_a_design_is_refused_cleanly_or_passes(assign):
     d = accepted_or_design_error(assign)
@@ -57,8 +64,8 @@ def test_anywhere_in_the_box_a_design_is_refused_cleanly_or_passes(assign):
         assert_all_checks_pass(d)
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow],
-          phases=(Phase.explicit, Phase.reuse, Phase.generate))
+@settings(max_examples=max(12, EXPLORE // 4), deadline=None, suppress_health_check=[HealthCheck.too_slow],
+          phases=(Phase.explicit, Phase.reuse, Phase.generate), derandomize=not EXPLORE)
 @given(near_default)
 def test_designs_near_the_default_are_accepted_and_pass(assign):
     d = accepted_or_design_error(assign)

@@ -198,3 +198,12 @@ def test_the_default_morphology_is_that_of_the_default_design():
     assert json.loads(json.dumps(CrawlerDesign().morphology().to_json())) == json.loads(json.dumps(default_morphology().to_json()))
     m = Morphology.from_json(default_morphology().to_json())
     assert m == default_morphology()
+
+
+def test_both_quadratures_converge_to_the_same_path_integral():
+    q = gait(np.pi)
+    mid = sim(q, substeps=16).reward[0]
+    gauss = sim(q, substeps=8, quadrature="gauss2").reward[0]
+    assert gauss == pytest.approx(mid, rel=2e-3)
+    with pytest.raises(ValueError, match="quadrature"):
+        SimConfig(quadrature="simpson")

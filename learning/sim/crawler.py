@@ -36,6 +36,7 @@ STEP_CLAMP = 3.0  # a sub-step moves the body at most 3x the largest fin displac
 @dataclass(frozen=True)
 class SimConfig:
     substeps: int = 2  # sub-steps per joint segment
+    quadrature: str = "midpoint"  # midpoint | gauss2 (two Gauss points per sub-step)
     fin_grid: tuple[int, int] = (5, 4)  # fin elements: strips along the span, bands across each strip
     belly_grid: tuple[int, int] = (3, 2)
     apex_grid: tuple[int, int] = (2, 3)  # along the flap, across it
@@ -48,6 +49,8 @@ class SimConfig:
     def __post_init__(self) -> None:
         if self.substeps < 1 or min(self.fin_grid) < 1 or min(self.belly_grid) < 1 or min(self.apex_grid) < 1:
             raise ValueError(f"SimConfig: substeps and grids must be >= 1 (got {self})")
+        if self.quadrature not in ("midpoint", "gauss2"):
+            raise ValueError(f"SimConfig.quadrature {self.quadrature!r}: midpoint or gauss2")
         if self.dtype not in ("float64", "float32"):
             raise ValueError(f"SimConfig.dtype {self.dtype!r}: float64 or float32")
 
@@ -76,11 +79,16 @@ def raster(poly: Polygon, nx: int, ny: int) -> tuple[np.ndarray, np.ndarray, np.
     return np.array(cents), np.array(areas), np.array(sizes)
 
 
-def rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) about a fixed unit axis by angles (...) (Rodrigues)."""
+def cross_matrix(axis) -> np.ndarray:
+    """K with K v = a x v for the unit axis a."""
     a = np.asarray(axis, dtype=float)
     a = a / np.linalg.norm(a)
-    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+
+
+def rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) about a fixed unit axis by angles (...) (Rodrigues)."""
+    K = cross_matrix(axis)
     s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
     return np.eye(3) + s * K + (1 - c) * (K @ K)
 
@@ -150,33 +158,56 @@ class Crawler:
                           f"[{self.limits[j, 0]:.4f}, {self.limits[j, 1]:.4f}] rad")
         return q
 
-    def fin_elements(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def fin_elements(self, q: np.ndarray, dq: np.ndarray | None = None):
         """For joint angles q (..., 4): element positions (..., 2, E, 3) in the body frame, the fin
-        normals (..., 2, 3) and the elements' vertical half-extents (..., 2, E); sides left, right."""
+        normals (..., 2, 3), the elements' vertical half-extents (..., 2, E) and, for joint rates
+        dq (..., 4), the elements' velocities (..., 2, E, 3); sides left, right."""
         m = self.morphology
-        out_p, out_n, out_h = [], [], []
+        out_p, out_n, out_h, out_v = [], [], [], []
         local = self.frame[:, :2] @ self.fin_pts.T  # (3, E) in the base-rotated frame
         mirror = np.array([1.0, -1.0, 1.0])
+        Kb, Kf = cross_matrix(m.base_axis), cross_matrix(m.fin_axis)
         for side, (i_fin, i_base) in enumerate(((0, 2), (1, 3))):
             Rb = rotation(m.base_axis, q[..., i_base])
-            R = Rb @ rotation(m.fin_axis, q[..., i_fin])
-            p = (self.shoulder + Rb @ self.joint)[..., None, :] + np.swapaxes(R @ local, -1, -2)
+            Rf = rotation(m.fin_axis, q[..., i_fin])
+            R = Rb @ Rf
+            arm = (Rb @ self.joint)[..., None, :]
+            fin = np.swapaxes(R @ local, -1, -2)
+            p = self.shoulder + arm + fin
             n = R @ self.frame[:, 2]
             span_z = np.abs(R[..., 2, :] @ self.frame[:, 0])
             chord_z = np.abs(R[..., 2, :] @ self.frame[:, 1])
             out_h.append(0.5 * (span_z[..., None] * self.fin_size[:, 0] + chord_z[..., None] * self.fin_size[:, 1]))
             out_p.append(p * mirror if side else p)
             out_n.append(n * mirror if side else n)
-        return np.stack(out_p, axis=-3), np.stack(out_n, axis=-2), np.stack(out_h, axis=-2)
+            if dq is not None:
+                # d/dt of Rb (J + Rf C x): Kb Rb (...) qb' + Rb Kf Rf C x qf'
+                wb = np.einsum("ij,...ej->...ei", Kb, arm + fin) * dq[..., i_base, None, None]
+                wf = np.swapaxes(Rb @ Kf @ Rf @ local, -1, -2) * dq[..., i_fin, None, None]
+                v = wb + wf
+                out_v.append(v * mirror if side else v)
+        vel = np.stack(out_v, axis=-3) if dq is not None else None
+        return np.stack(out_p, axis=-3), np.stack(out_n, axis=-2), np.stack(out_h, axis=-2), vel
 
-    def substeps(self, q: np.ndarray) -> np.ndarray:
-        """The closed joint path split into sub-steps: (H, T * substeps + 1, 4)."""
+    def stations(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Quadrature along the closed joint path: the joint angles (H, S, 4) and joint increments
+        (H, S, 4) of every sub-step, and the segment each belongs to (S,). Each joint segment
+        q_t -> q_t+1 is cut into `substeps` equal parts, evaluated at their midpoints or at two
+        Gauss points each (quadrature = gauss2)."""
         loop = np.concatenate([q, q[:, :1]], axis=1)
         n = self.config.substeps
-        f = (np.arange(n) / n)[None, None, :, None]
-        seg = loop[:, :-1, None, :] * (1 - f) + loop[:, 1:, None, :] * f
-        H = q.shape[0]
-        return np.concatenate([seg.reshape(H, -1, 4), loop[:, :1]], axis=1)
+        if self.config.quadrature == "gauss2":
+            g = 0.5 / np.sqrt(3.0)
+            f = np.concatenate([[(j + 0.5 - g) / n, (j + 0.5 + g) / n] for j in range(n)])
+            w = np.full(2 * n, 0.5 / n)
+        else:
+            f = (np.arange(n) + 0.5) / n
+            w = np.full(n, 1.0 / n)
+        a, b = loop[:, :-1, None, :], loop[:, 1:, None, :]
+        H, T = q.shape[0], q.shape[1]
+        at = (a * (1 - f[None, None, :, None]) + b * f[None, None, :, None]).reshape(H, -1, 4)
+        dq = ((b - a) * w[None, None, :, None]).reshape(H, -1, 4)
+        return at, dq, np.repeat(np.arange(T), len(f))
 
     # the rollout ----------------------------------------------------------------------------------
     def simulate(self, q: np.ndarray, rng: np.random.Generator | None = None) -> SimResult:
@@ -184,17 +215,15 @@ class Crawler:
         q = self.check(q)
         cfg = self.config
         H = q.shape[0]
-        path_q = self.substeps(q)  # (H, S+1, 4)
-        S = path_q.shape[1] - 1
+        at, dq, segment = self.stations(q)  # (H, S, 4)
+        S = at.shape[1]
         B = H * S
-        P, Nrm, Hz = self.fin_elements(path_q)  # (H, S+1, 2, E, 3), (H, S+1, 2, 3), (H, S+1, 2, E)
+        P, Nrm, Hz, V = self.fin_elements(at, dq)  # (H, S, 2, E, 3), (H, S, 2, 3), (H, S, 2, E), (H, S, 2, E, 3)
         E = P.shape[3]
-        mid = (0.5 * (P[:, 1:] + P[:, :-1])).reshape(B, 2 * E, 3)
-        delta = (P[:, 1:] - P[:, :-1]).reshape(B, 2 * E, 3)
-        hz = (0.5 * (Hz[:, 1:] + Hz[:, :-1])).reshape(B, 2 * E)
-        nmid = Nrm[:, 1:] + Nrm[:, :-1]
-        nmid = (nmid / np.linalg.norm(nmid, axis=-1, keepdims=True)).reshape(B, 2, 3)
-        e2b, c2b, s2b = plate_angles(nmid)  # per fin and sub-step
+        mid = P.reshape(B, 2 * E, 3)
+        delta = V.reshape(B, 2 * E, 3)
+        hz = Hz.reshape(B, 2 * E)
+        e2b, c2b, s2b = plate_angles(Nrm.reshape(B, 2, 3))  # per fin and sub-step
         coef = np.asarray(self.medium.coef)
         ab = tilt_terms(coef, c2b, s2b)  # (B, 2, 6)
         ae2, ac2, as2 = plate_angles(self.apex_normal[None])
@@ -224,13 +253,13 @@ class Crawler:
             start, el, is_fin = assemble(mid, delta, hz, e2b, ab, np.tile(self.fin_area, 2), E, self.apex_pts,
                                          self.apex_half_height, ae2[0], apex_ab, self.apex_area, zeta, surface,
                                          margin)
-            u, norm = self._solve(start, el, sys_f, belly, model, u, scale)
+            u, norm = self._solve(start, el, sys_f, belly, model, u, scale, S)
             if np.min(u[:, 3]) < -0.5 * margin:  # sank toward the cut-off: solve again keeping every element
                 margin = np.inf
                 start, el, is_fin = assemble(mid, delta, hz, e2b, ab, np.tile(self.fin_area, 2), E, self.apex_pts,
                                              self.apex_half_height, ae2[0], apex_ab, self.apex_area, zeta, surface,
                                              margin)
-                u, norm = self._solve(start, el, sys_f, belly, model, u, scale)
+                u, norm = self._solve(start, el, sys_f, belly, model, u, scale, S)
             new_pose = self._integrate(u.reshape(H, S, 4))
             change = np.max(np.abs(new_pose[..., :2] - pose[..., :2])) if passes > 1 else 0.0
             pose = new_pose
@@ -238,7 +267,7 @@ class Crawler:
                 depth_now = surface.reshape(H, S, -1) - np.concatenate(
                     [mid[..., 2], np.broadcast_to(self.apex_pts[:, 2], (B, na))], axis=1).reshape(H, S, -1) \
                     - u[:, 3].reshape(H, S, 1)
-                previous, disturbed = disturbed, self._disturbance(pose, mid, depth_now, cfg.substeps)
+                previous, disturbed = disturbed, self._disturbance(pose, mid, depth_now, segment)
                 if previous is not None and np.array_equal(previous, disturbed) and change < cfg.picard_tol_cm:
                     break
             elif change < cfg.picard_tol_cm:
@@ -250,15 +279,15 @@ class Crawler:
         return SimResult(reward=pose[:, -1, 0] - pose[:, 0, 0], path=pose, sinkage=h, fin_force=F.reshape(H, S, 3),
                          belly_load=N, converged=(norm.reshape(H, S) <= 10 * self.config.tol).all(axis=1))
 
-    def _solve(self, start, el, sys_f, belly, model, u0, scale):
+    def _solve(self, start, el, sys_f, belly, model, u0, scale, S):
         cfg = self.config
         dt = np.float64 if cfg.dtype == "float64" else np.float32
         B = start.shape[0] - 1
         u = np.empty((B, 4))
-        norm = np.empty(B)
+        norm = np.full(B, np.inf)
         iters = np.empty(B, dtype=np.int64)
         solve_systems(start, np.asarray(el, dtype=dt), np.asarray(sys_f, dtype=dt), np.asarray(belly, dtype=dt), model, u0, scale, cfg.tol,
-                      cfg.newton_iters, 1e-7, STEP_CLAMP, u, norm, iters)
+                      cfg.newton_iters, 1e-7, STEP_CLAMP, S, u, norm, iters)
         return u, norm
 
     def _world(self, pose: np.ndarray, mid: np.ndarray) -> np.ndarray:
@@ -288,7 +317,7 @@ class Crawler:
         b_mult, _ = fields.sample(0.5 * (pose[:, 1:, None, :2] + pose[:, :-1, None, :2]))
         return (zeta0 * z_mult).reshape(B, -1) * weaken, (zeta0 * b_mult[..., 0]).reshape(B), surf.reshape(B, -1)
 
-    def _disturbance(self, pose: np.ndarray, mid: np.ndarray, depth: np.ndarray, per_segment: int) -> np.ndarray:
+    def _disturbance(self, pose: np.ndarray, mid: np.ndarray, depth: np.ndarray, segment: np.ndarray) -> np.ndarray:
         """D (H, S, E') = 1 where an element is in ground a fin stirred in an earlier joint segment:
         the path is rasterised on a grid of one element's size, each cell keeping the first segment
         in which a fin element was in the sand there."""
@@ -298,7 +327,7 @@ class Crawler:
         ij = np.floor(xy / cell).astype(np.int64)
         ij -= ij.reshape(-1, 2).min(axis=0)
         n = int(ij.max()) + 1
-        seg = np.broadcast_to((np.arange(S) // per_segment)[None, :, None], depth.shape)
+        seg = np.broadcast_to(segment[None, :, None], depth.shape)
         key = (np.arange(H)[:, None, None] * n + ij[..., 0]) * n + ij[..., 1]
         first = np.full(H * n * n, np.iinfo(np.int64).max)
         wet = depth > 0

@@ -182,46 +182,65 @@ def newton(b, x, scale_b, lo3, hi3, start, el, sys_f, belly, model, tol, iters, 
     return n0, k
 
 
-@njit(parallel=True, cache=True)
-def solve_systems(start, el, sys_f, belly, model, u0, scale, tol, iters, fd, clamp, u_out, norm_out, iters_out):
-    """Solve every system; a system Newton cannot solve directly is solved by continuation from a
-    softer regulariser (8, 4, 2 and 1 times eps), each stage starting from the last."""
-    B = start.shape[0] - 1
-    for b in prange(B):
-        work = np.zeros((5, 4))
-        x = np.empty(4)
-        x0 = np.empty(4)
-        # the height's root is bracketed: above h_hi nothing touches the sand; below h_lo the belly
-        # carries more than the weight plus any downward pull of the fins (|alpha_z| <= 1 per depth)
-        h_hi = sys_f[b, 2]
-        pull = 0.0
-        for i in range(start[b], start[b + 1]):
-            top = el[i, 16] - el[i, 2] + el[i, 6]
-            if top > h_hi:
-                h_hi = top
-            pull += el[i, 15] * max(top, 0.0)
-        h_lo = -2.0 * (model[1] + pull) / sys_f[b, 1] - sys_f[b, 2]
-        lo3 = h_lo / scale[b, 3]
-        hi3 = h_hi / scale[b, 3]
-        for j in range(4):
-            x0[j] = u0[b, j] / scale[b, j]
-        x0[3] = min(max(x0[3], lo3), hi3)
+@njit(cache=True)
+def solve_one(b, guess, start, el, sys_f, belly, model, scale, tol, iters, fd, clamp, u_out, norm_out, iters_out):
+    """System b from the initial guess (4,); a system Newton cannot solve directly is solved by
+    continuation from a softer regulariser (8, 4, 2 and 1 times eps), each stage from the last."""
+    work = np.zeros((5, 4))
+    x = np.empty(4)
+    x0 = np.empty(4)
+    # the height's root is bracketed: above h_hi nothing touches the sand; below h_lo the belly
+    # carries more than the weight plus any downward pull of the fins (|alpha_z| <= 1 per depth)
+    h_hi = sys_f[b, 2]
+    pull = 0.0
+    for i in range(start[b], start[b + 1]):
+        top = el[i, 16] - el[i, 2] + el[i, 6]
+        if top > h_hi:
+            h_hi = top
+        pull += el[i, 15] * max(top, 0.0)
+    h_lo = -2.0 * (model[1] + pull) / sys_f[b, 1] - sys_f[b, 2]
+    lo3 = h_lo / scale[b, 3]
+    hi3 = h_hi / scale[b, 3]
+    for j in range(4):
+        x0[j] = guess[j] / scale[b, j]
+        if j < 3:
+            x0[j] = min(max(x0[j], -clamp), clamp)
+    x0[3] = min(max(x0[3], lo3), hi3)
+    for j in range(4):
+        x[j] = x0[j]
+    n, k = newton(b, x, scale[b], lo3, hi3, start, el, sys_f, belly, model, tol, iters, fd, clamp, 1.0, work)
+    if n > tol:
         for j in range(4):
             x[j] = x0[j]
-        n, k = newton(b, x, scale[b], lo3, hi3, start, el, sys_f, belly, model, tol, iters, fd, clamp, 1.0, work)
-        if n > tol:
-            for j in range(4):
-                x[j] = x0[j]
-            soften = 8.0
-            while soften >= 1.0:
-                n, kk = newton(b, x, scale[b], lo3, hi3, start, el, sys_f, belly, model, tol, iters, fd, clamp,
-                               soften, work)
-                k += kk
-                soften *= 0.5
-        for j in range(4):
-            u_out[b, j] = x[j] * scale[b, j]
-        norm_out[b] = n
-        iters_out[b] = k
+        soften = 8.0
+        while soften >= 1.0:
+            n, kk = newton(b, x, scale[b], lo3, hi3, start, el, sys_f, belly, model, tol, iters, fd, clamp,
+                           soften, work)
+            k += kk
+            soften *= 0.5
+    for j in range(4):
+        u_out[b, j] = x[j] * scale[b, j]
+    norm_out[b] = n
+    iters_out[b] = k
+
+
+@njit(parallel=True, cache=True)
+def solve_systems(start, el, sys_f, belly, model, u0, scale, tol, iters, fd, clamp, S, u_out, norm_out, iters_out):
+    """Solve every system. Systems are rollouts x sub-steps (b = h S + k); the sub-steps of a rollout
+    are solved in order, each starting from its predecessor's solution (the motion changes little
+    from one sub-step to the next), the rollouts in parallel. The result does not depend on the
+    number of threads."""
+    B = start.shape[0] - 1
+    H = B // S
+    for k in range(S):
+        for h in prange(H):
+            b = h * S + k
+            if k > 0 and norm_out[b - 1] <= tol:
+                solve_one(b, u_out[b - 1], start, el, sys_f, belly, model, scale, tol, iters, fd, clamp,
+                          u_out, norm_out, iters_out)
+            else:
+                solve_one(b, u0[b], start, el, sys_f, belly, model, scale, tol, iters, fd, clamp,
+                          u_out, norm_out, iters_out)
 
 
 @njit(parallel=True, cache=True)
