@@ -12,6 +12,7 @@ from laminate.paths import CutPath
 from laminate.sheet import Sheet
 
 Where = tuple[tuple[float, float], ...]
+DUST_MM2 = 0.01  # a loose fleck smaller than this (0.1 x 0.1 mm) is burnt away by the beam, not freed
 
 
 @dataclass(frozen=True)
@@ -136,7 +137,7 @@ def release_frees_parts(passes: Passes) -> CheckResult:
     sheet = passes.sheet
     pieces = polygons(shapely.union_all([p.outline for p in sheet.parts] + [passes.supports])
                       .difference(passes.release))
-    devices = [g for g in pieces if g.intersection(passes.web).area <= 1e-9]
+    devices = [g for g in pieces if g.intersection(passes.web).area <= 1e-9 and g.area >= DUST_MM2]
     problems = []
     for part in sheet.parts:
         foot = part.outline
