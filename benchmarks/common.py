@@ -22,9 +22,11 @@ def best_of(fn: Callable[[], Any], repeats: int = 3) -> float:
     return min(times)
 
 
+# the child's own high-water mark (VmHWM starts afresh at exec, unlike ru_maxrss, which a forked
+# child inherits from a large parent) and that of its children
 PEAK = ("\nimport resource as _r, sys as _s\n"
-        "_s.stderr.write('PEAK_KB %d\\n' % max(_r.getrusage(_r.RUSAGE_SELF).ru_maxrss, "
-        "_r.getrusage(_r.RUSAGE_CHILDREN).ru_maxrss))\n")
+        "_hwm = [int(l.split()[1]) for l in open('/proc/self/status') if l.startswith('VmHWM')]\n"
+        "_s.stderr.write('PEAK_KB %d\\n' % max(_hwm + [_r.getrusage(_r.RUSAGE_CHILDREN).ru_maxrss]))\n")
 
 
 def child_peak_mb(code: str, env: dict | None = None) -> tuple[float, str]:

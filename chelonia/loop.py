@@ -120,8 +120,14 @@ def create_runs(ledger: Ledger, tag: str, env: str, algo: str, seed: int, sessio
 
 
 def execute_run(home: str | Path, run_id: str, env_options: dict[str, Any] | None = None,
-                on_iteration: Callable[[IterationRecord], None] | None = None) -> dict[str, Any]:
-    """Run (or resume) one run to the end. Safe to call in a worker process or on a Dask worker."""
+                on_iteration: Callable[[IterationRecord], None] | None = None,
+                threads: int | None = None) -> dict[str, Any]:
+    """Run (or resume) one run to the end. Safe to call in a worker process or on a Dask worker;
+    `threads` caps the simulator's threads (one per worker when workers share the cores)."""
+    if threads is not None:
+        import numba
+
+        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
     with Ledger(Path(home)) as ledger:
         row = ledger.run(run_id)
         if row["status"] == "finished":
@@ -179,8 +185,10 @@ def learn(home: Path, run_ids: list[str], workers: int = 1, scheduler: str | Non
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, wait
 
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-            futures = [pool.submit(execute_run, str(home), rid, env_options) for rid in run_ids]
+        threads = max(1, (os.cpu_count() or 1) // workers)  # workers times threads stays within the cores
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                 initializer=_limit_threads, initargs=(threads,)) as pool:
+            futures = [pool.submit(execute_run, str(home), rid, env_options, None, threads) for rid in run_ids]
             while True:
                 finished, pending = wait(futures, timeout=0.3)
                 if tick:
@@ -191,6 +199,11 @@ def learn(home: Path, run_ids: list[str], workers: int = 1, scheduler: str | Non
                 f.result()
     with Ledger(home) as ledger:
         return [summary(ledger, rid) for rid in run_ids]
+
+
+def _limit_threads(threads: int) -> None:
+    """Worker start-up: the simulator's thread pool is sized before numba is first imported."""
+    os.environ["NUMBA_NUM_THREADS"] = str(threads)
 
 
 def _learn_dask(home: Path, run_ids: list[str], scheduler: str, env_options, tick) -> list[dict[str, Any]]:
@@ -204,7 +217,7 @@ def _learn_dask(home: Path, run_ids: list[str], scheduler: str, env_options, tic
         raise UserError(f"--scheduler {scheduler}: cannot connect ({e})") from None
     with client:
         futures = client.map(execute_run, [str(home)] * len(run_ids), run_ids, [env_options] * len(run_ids),
-                             pure=False)
+                             [None] * len(run_ids), [1] * len(run_ids), pure=False)
         while not all(f.status in ("finished", "error", "cancelled") for f in futures):
             if tick:
                 tick()

@@ -253,13 +253,13 @@ class Crawler:
             start, el, is_fin = assemble(mid, delta, hz, e2b, ab, np.tile(self.fin_area, 2), E, self.apex_pts,
                                          self.apex_half_height, ae2[0], apex_ab, self.apex_area, zeta, surface,
                                          margin)
-            u, norm = self._solve(start, el, sys_f, belly, model, u, scale, S)
+            u, norm = self._solve(start, el, sys_f, belly, model, u, scale)
             if np.min(u[:, 3]) < -0.5 * margin:  # sank toward the cut-off: solve again keeping every element
                 margin = np.inf
                 start, el, is_fin = assemble(mid, delta, hz, e2b, ab, np.tile(self.fin_area, 2), E, self.apex_pts,
                                              self.apex_half_height, ae2[0], apex_ab, self.apex_area, zeta, surface,
                                              margin)
-                u, norm = self._solve(start, el, sys_f, belly, model, u, scale, S)
+                u, norm = self._solve(start, el, sys_f, belly, model, u, scale)
             new_pose = self._integrate(u.reshape(H, S, 4))
             change = np.max(np.abs(new_pose[..., :2] - pose[..., :2])) if passes > 1 else 0.0
             pose = new_pose
@@ -279,7 +279,7 @@ class Crawler:
         return SimResult(reward=pose[:, -1, 0] - pose[:, 0, 0], path=pose, sinkage=h, fin_force=F.reshape(H, S, 3),
                          belly_load=N, converged=(norm.reshape(H, S) <= 10 * self.config.tol).all(axis=1))
 
-    def _solve(self, start, el, sys_f, belly, model, u0, scale, S):
+    def _solve(self, start, el, sys_f, belly, model, u0, scale):
         cfg = self.config
         dt = np.float64 if cfg.dtype == "float64" else np.float32
         B = start.shape[0] - 1
@@ -287,7 +287,7 @@ class Crawler:
         norm = np.full(B, np.inf)
         iters = np.empty(B, dtype=np.int64)
         solve_systems(start, np.asarray(el, dtype=dt), np.asarray(sys_f, dtype=dt), np.asarray(belly, dtype=dt), model, u0, scale, cfg.tol,
-                      cfg.newton_iters, 1e-7, STEP_CLAMP, S, u, norm, iters)
+                      cfg.newton_iters, 1e-7, STEP_CLAMP, u, norm, iters)
         return u, norm
 
     def _world(self, pose: np.ndarray, mid: np.ndarray) -> np.ndarray:

@@ -225,22 +225,11 @@ def solve_one(b, guess, start, el, sys_f, belly, model, scale, tol, iters, fd, c
 
 
 @njit(parallel=True, cache=True)
-def solve_systems(start, el, sys_f, belly, model, u0, scale, tol, iters, fd, clamp, S, u_out, norm_out, iters_out):
-    """Solve every system. Systems are rollouts x sub-steps (b = h S + k); the sub-steps of a rollout
-    are solved in order, each starting from its predecessor's solution (the motion changes little
-    from one sub-step to the next), the rollouts in parallel. The result does not depend on the
-    number of threads."""
-    B = start.shape[0] - 1
-    H = B // S
-    for k in range(S):
-        for h in prange(H):
-            b = h * S + k
-            if k > 0 and norm_out[b - 1] <= tol:
-                solve_one(b, u_out[b - 1], start, el, sys_f, belly, model, scale, tol, iters, fd, clamp,
-                          u_out, norm_out, iters_out)
-            else:
-                solve_one(b, u0[b], start, el, sys_f, belly, model, scale, tol, iters, fd, clamp,
-                          u_out, norm_out, iters_out)
+def solve_systems(start, el, sys_f, belly, model, u0, scale, tol, iters, fd, clamp, u_out, norm_out, iters_out):
+    """Solve every system from its initial guess u0, in parallel; each is independent, so the result
+    does not depend on the number of threads."""
+    for b in prange(start.shape[0] - 1):
+        solve_one(b, u0[b], start, el, sys_f, belly, model, scale, tol, iters, fd, clamp, u_out, norm_out, iters_out)
 
 
 @njit(parallel=True, cache=True)
