@@ -207,3 +207,43 @@ def test_both_quadratures_converge_to_the_same_path_integral():
     assert gauss == pytest.approx(mid, rel=2e-3)
     with pytest.raises(ValueError, match="quadrature"):
         SimConfig(quadrature="simpson")
+
+
+def _rot(axis, angle):
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def test_compiled_kinematics_match_the_rotation_chain():
+    from learning.sim.crawler import unit
+    from learning.sim.kernel import fin_kinematics
+
+    c = Crawler(M, medium("poppy"))
+    rng = np.random.default_rng(6)
+    q = rng.uniform(-0.5, 0.5, (3, 4, 4))
+    dq = rng.uniform(-0.1, 0.1, (3, 4, 4))
+    E = len(c.fin_pts)
+
+    def chain(qq):
+        out = np.empty((2, E, 3))
+        for side, (i_fin, i_base) in enumerate(((0, 2), (1, 3))):
+            Rb, Rf = _rot(M.base_axis, qq[i_base]), _rot(M.fin_axis, qq[i_fin])
+            local = np.column_stack([c.fin_pts, np.zeros(E)]) @ c.frame.T
+            p = c.shoulder + Rb @ c.joint + local @ (Rb @ Rf).T
+            out[side] = p * ([1, -1, 1] if side else 1)
+        return out
+
+    P, V = np.empty((3, 4, 2, E, 3)), np.empty((3, 4, 2, E, 3))
+    N, Hz = np.empty((3, 4, 2, 3)), np.empty((3, 4, 2, E))
+    fin_kinematics(q, dq, c.shoulder, c.joint, unit(M.base_axis), unit(M.fin_axis), c.frame, c.fin_pts, c.fin_size,
+                   P, V, N, Hz)
+    for h in range(3):
+        for s in range(4):
+            assert np.allclose(P[h, s], chain(q[h, s]), atol=1e-12)
+            eps = 1e-6
+            numeric = (chain(q[h, s] + eps * dq[h, s]) - chain(q[h, s] - eps * dq[h, s])) / (2 * eps)
+            assert np.allclose(V[h, s], numeric, atol=1e-7)
+            for side in range(2):
+                d = P[h, s, side, 1:] - P[h, s, side, :1]
+                assert np.allclose(d @ N[h, s, side], 0.0, atol=1e-9)  # the elements lie in the fin plane

@@ -1,9 +1,11 @@
 """The quasi-static crawler: joint trajectories in, body motion out, batched over rollouts.
 
 Model (granular-rft.md, "a fast quasi-static crawler model"):
-- Kinematics: body pose . shoulder . R(base axis, q_base) . fin joint . R(fin axis, q_fin) . fin frame;
-  each fin is rasterised into area elements (fractional boundary area); the right limb mirrors the left.
-- Each joint segment q_t -> q_t+1 (the trajectory is closed: q_T-1 -> q_0) is split into sub-steps.
+- Kinematics: body pose . shoulder . R(base axis, q_base) . fin joint . R(fin axis, q_fin) . fin frame
+  (kernel.fin_kinematics); each fin is rasterised into area elements that follow its outline; the
+  right limb mirrors the left.
+- Each joint segment q_t -> q_t+1 (the trajectory is closed: q_T-1 -> q_0) is split into sub-steps,
+  each evaluated at its midpoint with the elements' displacement = chain derivative x joint increment.
   Per sub-step the body's planar increment (dx, dy, dyaw) and its height h solve
       sum of fin RFT forces + apex RFT + belly support k_b max(0, -h) + belly friction = weight,
   in x, y, yaw moment and z. Element forces use the element's displacement over the sub-step
@@ -24,7 +26,7 @@ from shapely.geometry import Polygon, box
 
 from learning.sim.media import Fields, Medium, sample_fields
 from learning.sim.morphology import JOINTS, Morphology
-from learning.sim.kernel import assemble, fin_forces, solve_systems
+from learning.sim.kernel import assemble, fin_forces, fin_kinematics, solve_systems
 from learning.sim.rft import plate_angles, tilt_terms
 
 G = 9.81  # m/s^2
@@ -79,18 +81,9 @@ def raster(poly: Polygon, nx: int, ny: int) -> tuple[np.ndarray, np.ndarray, np.
     return np.array(cents), np.array(areas), np.array(sizes)
 
 
-def cross_matrix(axis) -> np.ndarray:
-    """K with K v = a x v for the unit axis a."""
+def unit(axis) -> np.ndarray:
     a = np.asarray(axis, dtype=float)
-    a = a / np.linalg.norm(a)
-    return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-
-
-def rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) about a fixed unit axis by angles (...) (Rodrigues)."""
-    K = cross_matrix(axis)
-    s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
-    return np.eye(3) + s * K + (1 - c) * (K @ K)
+    return a / np.linalg.norm(a)
 
 
 @dataclass
@@ -158,37 +151,6 @@ class Crawler:
                           f"[{self.limits[j, 0]:.4f}, {self.limits[j, 1]:.4f}] rad")
         return q
 
-    def fin_elements(self, q: np.ndarray, dq: np.ndarray | None = None):
-        """For joint angles q (..., 4): element positions (..., 2, E, 3) in the body frame, the fin
-        normals (..., 2, 3), the elements' vertical half-extents (..., 2, E) and, for joint rates
-        dq (..., 4), the elements' velocities (..., 2, E, 3); sides left, right."""
-        m = self.morphology
-        out_p, out_n, out_h, out_v = [], [], [], []
-        local = self.frame[:, :2] @ self.fin_pts.T  # (3, E) in the base-rotated frame
-        mirror = np.array([1.0, -1.0, 1.0])
-        Kb, Kf = cross_matrix(m.base_axis), cross_matrix(m.fin_axis)
-        for side, (i_fin, i_base) in enumerate(((0, 2), (1, 3))):
-            Rb = rotation(m.base_axis, q[..., i_base])
-            Rf = rotation(m.fin_axis, q[..., i_fin])
-            R = Rb @ Rf
-            arm = (Rb @ self.joint)[..., None, :]
-            fin = np.swapaxes(R @ local, -1, -2)
-            p = self.shoulder + arm + fin
-            n = R @ self.frame[:, 2]
-            span_z = np.abs(R[..., 2, :] @ self.frame[:, 0])
-            chord_z = np.abs(R[..., 2, :] @ self.frame[:, 1])
-            out_h.append(0.5 * (span_z[..., None] * self.fin_size[:, 0] + chord_z[..., None] * self.fin_size[:, 1]))
-            out_p.append(p * mirror if side else p)
-            out_n.append(n * mirror if side else n)
-            if dq is not None:
-                # d/dt of Rb (J + Rf C x): Kb Rb (...) qb' + Rb Kf Rf C x qf'
-                wb = np.einsum("ij,...ej->...ei", Kb, arm + fin) * dq[..., i_base, None, None]
-                wf = np.swapaxes(Rb @ Kf @ Rf @ local, -1, -2) * dq[..., i_fin, None, None]
-                v = wb + wf
-                out_v.append(v * mirror if side else v)
-        vel = np.stack(out_v, axis=-3) if dq is not None else None
-        return np.stack(out_p, axis=-3), np.stack(out_n, axis=-2), np.stack(out_h, axis=-2), vel
-
     def stations(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Quadrature along the closed joint path: the joint angles (H, S, 4) and joint increments
         (H, S, 4) of every sub-step, and the segment each belongs to (S,). Each joint segment
@@ -218,8 +180,12 @@ class Crawler:
         at, dq, segment = self.stations(q)  # (H, S, 4)
         S = at.shape[1]
         B = H * S
-        P, Nrm, Hz, V = self.fin_elements(at, dq)  # (H, S, 2, E, 3), (H, S, 2, 3), (H, S, 2, E), (H, S, 2, E, 3)
-        E = P.shape[3]
+        E = len(self.fin_pts)
+        P, V = np.empty((H, S, 2, E, 3)), np.empty((H, S, 2, E, 3))
+        Nrm, Hz = np.empty((H, S, 2, 3)), np.empty((H, S, 2, E))
+        m = self.morphology
+        fin_kinematics(at, dq, self.shoulder, self.joint, unit(m.base_axis), unit(m.fin_axis), self.frame,
+                       self.fin_pts, self.fin_size, P, V, Nrm, Hz)
         mid = P.reshape(B, 2 * E, 3)
         delta = V.reshape(B, 2 * E, 3)
         hz = Hz.reshape(B, 2 * E)

@@ -310,3 +310,77 @@ def assemble(mid, delta, hz, e2b, ab, fin_area, per_side, apex_pts, apex_hz, ape
                 is_fin[i] = False
                 i += 1
     return start, el, is_fin
+
+
+@njit(cache=True)
+def _rotation(a, theta, R):
+    """R = I + sin(theta) K + (1 - cos(theta)) K^2 for the unit axis a (Rodrigues), into R (3, 3)."""
+    s, c = math.sin(theta), 1.0 - math.cos(theta)
+    x, y, z = a[0], a[1], a[2]
+    R[0, 0] = 1.0 - c * (y * y + z * z)
+    R[0, 1] = -s * z + c * x * y
+    R[0, 2] = s * y + c * x * z
+    R[1, 0] = s * z + c * x * y
+    R[1, 1] = 1.0 - c * (x * x + z * z)
+    R[1, 2] = -s * x + c * y * z
+    R[2, 0] = -s * y + c * x * z
+    R[2, 1] = s * x + c * y * z
+    R[2, 2] = 1.0 - c * (x * x + y * y)
+
+
+@njit(parallel=True, cache=True)
+def fin_kinematics(q, dq, shoulder, joint, base_axis, fin_axis, frame, pts, size, P, V, N, Hz):
+    """Fin elements of both sides for joint angles q (H, S, 4) and joint increments dq (H, S, 4):
+    positions P and displacements V (H, S, 2, E, 3), fin normals N (H, S, 2, 3), vertical
+    half-extents Hz (H, S, 2, E). Chain: shoulder + Rb (joint + Rf frame local); the right side is
+    the mirror image (y -> -y) of the left chain at its own angles. Displacement: the chain's
+    derivative, Kb Rb (joint + Rf frame x) dqb + Rb Kf Rf frame x dqf."""
+    H, S = q.shape[0], q.shape[1]
+    E = pts.shape[0]
+    for h in prange(H):
+        Rb = np.empty((3, 3))
+        Rf = np.empty((3, 3))
+        R = np.empty((3, 3))
+        arm = np.empty(3)
+        loc = np.empty(3)
+        rf = np.empty(3)
+        w = np.empty(3)
+        for s in range(S):
+            for side in range(2):
+                i_fin, i_base = side, 2 + side
+                _rotation(base_axis, q[h, s, i_base], Rb)
+                _rotation(fin_axis, q[h, s, i_fin], Rf)
+                for i in range(3):
+                    for j in range(3):
+                        R[i, j] = Rb[i, 0] * Rf[0, j] + Rb[i, 1] * Rf[1, j] + Rb[i, 2] * Rf[2, j]
+                    arm[i] = Rb[i, 0] * joint[0] + Rb[i, 1] * joint[1] + Rb[i, 2] * joint[2]
+                mirror = -1.0 if side == 1 else 1.0
+                for i in range(3):
+                    n = R[i, 0] * frame[0, 2] + R[i, 1] * frame[1, 2] + R[i, 2] * frame[2, 2]
+                    N[h, s, side, i] = n * mirror if i == 1 else n
+                span_z = abs(R[2, 0] * frame[0, 0] + R[2, 1] * frame[1, 0] + R[2, 2] * frame[2, 0])
+                chord_z = abs(R[2, 0] * frame[0, 1] + R[2, 1] * frame[1, 1] + R[2, 2] * frame[2, 1])
+                dqb, dqf = dq[h, s, i_base], dq[h, s, i_fin]
+                for e in range(E):
+                    for i in range(3):
+                        loc[i] = frame[i, 0] * pts[e, 0] + frame[i, 1] * pts[e, 1]
+                    for i in range(3):
+                        rf[i] = Rf[i, 0] * loc[0] + Rf[i, 1] * loc[1] + Rf[i, 2] * loc[2]
+                    # p = shoulder + arm + Rb rf; v = (ab x (arm + Rb rf)) dqb + Rb (af x rf) dqf
+                    for i in range(3):
+                        w[i] = arm[i] + Rb[i, 0] * rf[0] + Rb[i, 1] * rf[1] + Rb[i, 2] * rf[2]
+                    cx = fin_axis[1] * rf[2] - fin_axis[2] * rf[1]
+                    cy = fin_axis[2] * rf[0] - fin_axis[0] * rf[2]
+                    cz = fin_axis[0] * rf[1] - fin_axis[1] * rf[0]
+                    vb0 = base_axis[1] * w[2] - base_axis[2] * w[1]
+                    vb1 = base_axis[2] * w[0] - base_axis[0] * w[2]
+                    vb2 = base_axis[0] * w[1] - base_axis[1] * w[0]
+                    for i in range(3):
+                        p = shoulder[i] + w[i]
+                        v = (vb0, vb1, vb2)[i] * dqb + (Rb[i, 0] * cx + Rb[i, 1] * cy + Rb[i, 2] * cz) * dqf
+                        if i == 1:
+                            p *= mirror
+                            v *= mirror
+                        P[h, s, side, e, i] = p
+                        V[h, s, side, e, i] = v
+                    Hz[h, s, side, e] = 0.5 * (span_z * size[e, 0] + chord_z * size[e, 1])
