@@ -122,6 +122,15 @@ def _png(fig) -> bytes:
     return buf.getvalue()
 
 
+def _axes(ax, title: str, xlabel: str, ylabel: str = "mean-policy reward (cm)", legend: int | None = None) -> None:
+    ax.set_title(title)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    if legend:
+        ax.legend(fontsize=legend)
+
+
 def plot_curves(c: Comparison) -> bytes:
     plt = _figure()
     envs = sorted({g.env for g in c.groups})
@@ -134,11 +143,7 @@ def plot_curves(c: Comparison) -> bytes:
             label = f"{name_of(c.designs[g.tag])} {g.algo} (n={len(g.curves)})"
             ax.plot(x, mean, marker="o", ms=3, label=label)
             ax.fill_between(x, mean - std, mean + std, alpha=0.18)
-        ax.set_title(f"learning curves — {env}")
-        ax.set_xlabel("rollouts used")
-        ax.set_ylabel("mean-policy reward (cm)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        _axes(ax, f"learning curves — {env}", "rollouts used", legend=8)
     return _png(fig)
 
 
@@ -172,11 +177,7 @@ def plot_transfer(c: Comparison) -> bytes | None:
         ax.plot(x, np.nanmean(g.matrix(), axis=0), ls="--", alpha=0.6,
                 label=f"{name_of(c.designs[g.tag])} in {g.env} (learned)")
         ax.plot(x, np.nanmean(m, axis=0), marker="s", ms=3, label=f"{name_of(c.designs[g.tag])} in {env} (transfer)")
-    ax.set_xlabel("rollouts used in the lab")
-    ax.set_ylabel("mean-policy reward (cm)")
-    ax.set_title("transfer: each iteration's mean policy executed elsewhere")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    _axes(ax, "transfer: each iteration's mean policy executed elsewhere", "rollouts used in the lab", legend=7)
     return _png(fig)
 
 
