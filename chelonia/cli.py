@@ -68,9 +68,8 @@ def design_new(
     if result.body_unchanged_from:
         console.print(f"body files identical to {result.body_unchanged_from}: only the fin sheet needs cutting")
     console.print(f"estimated mass {s['mass_g']:.0f} g; checks {'all passed' if s['checks_ok'] else 'FAILED (forced)'}")
-    for p in sorted(s["files"]):
-        if p.endswith((".dxf", ".stl", ".svg", ".md")) and ("pass2" in p or "preview" in p or p.startswith(("horns/horn-fin_left", "BUILD"))):
-            console.print(f"  {s['files'][p]}")
+    for p in ("BUILD.md", "body/preview.svg", "fins/preview.svg", "fins/outline.dxf", "horns/coupon.stl"):
+        console.print(f"  {s['files'][p]}", highlight=False)
 
 
 @design_app.command("list")
