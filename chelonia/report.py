@@ -171,12 +171,14 @@ def plot_transfer(c: Comparison) -> bytes | None:
         return None
     plt = _figure()
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
-    for g, env, curves in rows:
+    for i, (g, env, curves) in enumerate(rows):
         m = g.matrix(curves)
         x = (np.arange(m.shape[1]) + 1) * g.per_iteration
-        ax.plot(x, np.nanmean(g.matrix(), axis=0), ls="--", alpha=0.6,
+        colour = f"C{i % 10}"  # a design's learned and transferred curves share a colour
+        ax.plot(x, np.nanmean(g.matrix(), axis=0), ls="--", alpha=0.6, color=colour,
                 label=f"{name_of(c.designs[g.tag])} in {g.env} (learned)")
-        ax.plot(x, np.nanmean(m, axis=0), marker="s", ms=3, label=f"{name_of(c.designs[g.tag])} in {env} (transfer)")
+        ax.plot(x, np.nanmean(m, axis=0), marker="s", ms=3, color=colour,
+                label=f"{name_of(c.designs[g.tag])} in {env} (transfer)")
     _axes(ax, "transfer: each iteration's mean policy executed elsewhere", "rollouts used in the lab", legend=7)
     return _png(fig)
 
