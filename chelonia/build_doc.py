@@ -49,7 +49,7 @@ def build_md(d: CrawlerDesign, body: SheetRender, fins: SheetRender, horns: list
     lines += [
         f"- 4 x {s.model} servo ({s.mass_g:g} g each), IDs 1-4 in joint order fin_left, fin_right, "
         f"base_left, base_right",
-        f"- 4 printed horns (`horns/horn-*.stl`) and the fit-test coupon (`horns/coupon.stl`)",
+        "- 4 printed horns (`horns/horn-*.stl`) and the fit-test coupon (`horns/coupon.stl`)",
         f"- rivets, 4 mm (OLLO type): {n_holes} rivet/screw holes in the body sheet, "
         f"{sum(len(p.circles) for p in fins.sheet.parts)} in the fin sheet",
         f"- cord for the apex tie, 2 x {tie_length_mm(d.body.apex_upturn_deg) + 30:.0f} mm "

@@ -1,6 +1,5 @@
 """Rewrite tests/golden/default.json from the current default design."""
 import json
-from pathlib import Path
 
 from chelonia.design import CrawlerDesign
 from chelonia.render import render_files

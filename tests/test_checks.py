@@ -1,12 +1,11 @@
 """Every manufacturability check fails on the defect it is for, and says where."""
 import dataclasses
 
-import pytest
 from shapely.geometry import box
 
 from laminate import Laminate, five_layer
 from laminate.checks import (bonded_islands, closed_contours, fits_bed, hinge_continuity, jig_registration,
-                             min_ligament, release_frees_parts, run_checks)
+                             min_ligament, release_frees_parts)
 from laminate.export import render_sheet
 from laminate.features import Circle, Hinge, flexure_hinge, holes
 from laminate.passes import plan_passes

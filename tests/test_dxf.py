@@ -2,7 +2,6 @@
 import io
 import subprocess
 
-import ezdxf
 import pytest
 from ezdxf import recover
 

@@ -7,7 +7,6 @@ from shapely.geometry import Point
 
 from chelonia.body import fin_mount_plate, sheet_rules
 from chelonia.design import CrawlerDesign
-from chelonia.errors import DesignError
 from fins import family, mount
 from fins.importer import OutlineError, import_outline
 from fins.library import LIBRARY, SPECIES, family_fin, library_fin

@@ -10,7 +10,7 @@ from learning.sim.calibrate import calibrate
 from learning.sim.crawler import Crawler, QVError, SimConfig
 from learning.sim.media import medium
 from learning.sim.morphology import Morphology, default_morphology
-from learning.sim.rft import GENERIC, alpha, plate_force
+from learning.sim.rft import alpha, plate_force
 
 M = default_morphology()
 FN = M.neutral_rad[0]

@@ -287,7 +287,7 @@ class Crawler:
         """D (H, S, E') = 1 where an element is in ground a fin stirred in an earlier joint segment:
         the path is rasterised on a grid of one element's size, each cell keeping the first segment
         in which a fin element was in the sand there."""
-        H, S = pose.shape[0], pose.shape[1] - 1
+        H = pose.shape[0]
         xy = self._world(pose, mid)
         cell = max(float(np.sqrt(self.fin_area.mean())), 1e-6)
         ij = np.floor(xy / cell).astype(np.int64)
