@@ -242,9 +242,6 @@ class Ledger:
             out.append(d)
         return out
 
-    def count_rollouts(self, run_id: str) -> int:
-        return self.db.execute("SELECT COUNT(*) FROM rollouts WHERE run=?", (run_id,)).fetchone()[0]
-
     # evaluations ------------------------------------------------------------------------------------
     def add_evaluation(self, eval_id: str, run_id: str, env: str, repeats: int) -> None:
         with self.transaction() as db:

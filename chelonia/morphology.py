@@ -12,16 +12,22 @@ from hardware.links import link_pattern
 from learning.sim.morphology import DEFAULT_FILE, Morphology
 
 
-def mass_kg(d: CrawlerDesign) -> float:
-    """Laminate parts and fins, four servos, four horns (flange volume) and the payload."""
-    laminate = sum(p.laminate.mass_g() for p in body_parts(d))
-    stack = d.stack_model()
-    fins = 2 * d.fin_outline().area_mm2 * sum(m.areal_mass_g_mm2 for m in stack.layers)
-    spec = horn_spec_of(d)
-    horn = flange_outline(spec, link_pattern(spec.servo)).area * spec.plate_mm / 1000.0 * PLA_G_CM3
+def mass_budget(d: CrawlerDesign, laminate_g: float, horns_g: float) -> dict[str, float]:
+    """The robot's mass (g) from its laminate and horns, plus four servos and the payload."""
     servos = 4 * planview.servo_of(d).mass_g
     payload = d.payload.controller_mass_g + d.payload.battery_mass_g
-    return (laminate + fins + 4 * horn + servos + payload) / 1000.0
+    return {"laminate_g": laminate_g, "servos_g": servos, "horns_g": horns_g, "payload_g": payload,
+            "total_g": laminate_g + servos + horns_g + payload}
+
+
+def mass_kg(d: CrawlerDesign) -> float:
+    """Without rendering: laminate parts and fins, four horns by their flange area, servos, payload."""
+    stack = d.stack_model()
+    laminate = sum(p.laminate.mass_g() for p in body_parts(d))
+    laminate += 2 * d.fin_outline().area_mm2 * sum(m.areal_mass_g_mm2 for m in stack.layers)
+    spec = horn_spec_of(d)
+    horn = flange_outline(spec, link_pattern(spec.servo)).area * spec.plate_mm / 1000.0 * PLA_G_CM3
+    return mass_budget(d, laminate, 4 * horn)["total_g"] / 1000.0
 
 
 def morphology_of(d: CrawlerDesign) -> Morphology:

@@ -17,7 +17,6 @@ from shapely import affinity
 from shapely.geometry import LineString, Polygon, box
 
 from fins import mount
-from hardware.links import link_pattern
 from hardware.profiles import ServoProfile, profile
 
 if TYPE_CHECKING:
@@ -143,7 +142,3 @@ def min_arm_length(d: "CrawlerDesign") -> float:
         L += 1.0
     return L
 
-
-def link_root_x(d: "CrawlerDesign") -> float:
-    """Where an arm's laminate begins along it, just past the horn hub."""
-    return -link_pattern(servo_of(d)).hub_radius_mm

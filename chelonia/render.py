@@ -58,14 +58,11 @@ def outline_dxf(parts: list[Part], kerf_mm: float) -> bytes:
 
 
 def mass_estimate(d: CrawlerDesign, body: SheetRender, fins: SheetRender, horns_g: float) -> dict[str, float]:
-    from chelonia.plan import servo_of
+    """The mass budget from the rendered parts and the horns' solid volume."""
+    from chelonia.morphology import mass_budget
 
     laminate = sum(p.laminate.mass_g() for r in (body, fins) for p in r.sheet.parts)
-    servos = 4 * servo_of(d).mass_g
-    payload = d.payload.controller_mass_g + d.payload.battery_mass_g
-    total = laminate + servos + horns_g + payload
-    return {"laminate_g": round(laminate, 2), "servos_g": round(servos, 2), "horns_g": round(horns_g, 2),
-            "payload_g": round(payload, 2), "total_g": round(total, 2)}
+    return {k: round(v, 2) for k, v in mass_budget(d, laminate, horns_g).items()}
 
 
 def _checks(render: SheetRender) -> list[dict[str, Any]]:

@@ -69,11 +69,6 @@ class ServoProfile:
     def center_unit(self) -> int:
         return self.position_units // 2
 
-    @property
-    def design_torque_nm(self) -> float:
-        """Loads are designed at <= 1/5 of stall torque (hardware practice)."""
-        return self.stall_torque_nm / 5.0
-
 
 XL320_TABLE = ControlTable(
     model_number=0, id=3, baud=4, cw_limit=6, ccw_limit=8, temperature_limit=12, min_voltage=13,

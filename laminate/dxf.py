@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-from pathlib import Path
 
 import ezdxf
 from ezdxf import units
@@ -59,7 +58,3 @@ def dxf_bytes(paths: list[CutPath], labels: tuple[Label, ...] = (),
         doc.write(stream)
     return stream.getvalue().encode("utf-8")
 
-
-def write_dxf(path: Path, paths: list[CutPath], labels: tuple[Label, ...] = (),
-              extents: tuple[float, float, float, float] | None = None) -> None:
-    path.write_bytes(dxf_bytes(paths, labels, extents))

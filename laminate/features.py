@@ -6,7 +6,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from shapely import affinity
 from shapely.geometry import LineString, Point, Polygon, box
 from shapely.geometry.polygon import orient
 from shapely.geometry.base import BaseGeometry
@@ -178,22 +177,11 @@ def sheet_outline(width_mm: float, height_mm: float) -> Polygon:
     return box(0.0, 0.0, width_mm, height_mm)
 
 
-def rounded_rect(x0: float, y0: float, x1: float, y1: float, r: float) -> Polygon:
-    """An axis-aligned rectangle with corner radius r."""
-    if r <= 0:
-        return box(x0, y0, x1, y1)
-    return box(x0 + r, y0 + r, x1 - r, y1 - r).buffer(r, quad_segs=8)
-
-
 def stadium(a: tuple[float, float], b: tuple[float, float], r: float) -> Polygon:
     """The set of points within r of the segment a-b."""
     return LineString([a, b]).buffer(r, quad_segs=16)
 
 
-def mirror_geom(g: BaseGeometry) -> BaseGeometry:
-    return affinity.scale(g, 1.0, -1.0, origin=(0.0, 0.0))
-
-
 __all__ = ["Circle", "Hinge", "Label", "flexure_hinge", "mounting_holes", "holes", "jig_holes",
-           "supports", "web", "release_cut", "plain_hinge_width", "sheet_outline", "rounded_rect",
-           "stadium", "mirror_geom"]
+           "supports", "web", "release_cut", "plain_hinge_width", "sheet_outline",
+           "stadium"]
