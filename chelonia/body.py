@@ -18,8 +18,7 @@ from chelonia import plan as planview
 from chelonia.design import CrawlerDesign
 from fins import mount
 from hardware.links import link_pattern
-from laminate.features import Circle, Hinge, Label, flexure_hinge, holes, mounting_holes, stadium
-from laminate.geometry import Laminate
+from laminate.features import Circle, Hinge, Label, mounting_holes, stadium
 from laminate.sheet import Part, Sheet, SheetRules, layout, pack
 
 REAR_WALL_MM = 10.0  # the arm's rear wall: stiffness only
@@ -36,14 +35,8 @@ def sheet_rules(d: CrawlerDesign) -> SheetRules:
 
 
 def _part(name: str, d: CrawlerDesign, outline, circles: tuple[Circle, ...], hinge_lines, labels) -> Part:
-    stack = d.stack_model()
-    material = Laminate.uniform(stack, outline) - holes(stack, circles)
-    hinges: list[Hinge] = []
-    for a, b, fold, label in hinge_lines:
-        cut, hinge = flexure_hinge(stack, a, b, d.hinge.width_mm, fold, label)
-        material = material - cut
-        hinges.append(hinge)
-    return Part(name, material, circles, tuple(hinges), tuple(labels))
+    hinges = tuple(Hinge(a, b, d.hinge.width_mm, fold, label) for a, b, fold, label in hinge_lines)
+    return Part.cut(name, d.stack_model(), outline, circles, hinges, tuple(labels))
 
 
 def _bay_stations(a: float, b: float, d: CrawlerDesign) -> tuple[float, ...]:

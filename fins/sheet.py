@@ -1,8 +1,7 @@
 """The fin pair as its own five-layer laminate: the same stack, jig holes and release cut as the body."""
 from __future__ import annotations
 
-from laminate.features import Circle, Label, holes
-from laminate.geometry import Laminate
+from laminate.features import Circle, Label
 from laminate.materials import Stack
 from laminate.sheet import Part, Sheet, SheetRules, layout
 
@@ -16,11 +15,9 @@ def rivet_holes() -> tuple[Circle, ...]:
 
 def fin_part(outline: FinOutline, stack: Stack, name: str, label: str) -> Part:
     """One fin: every layer of the stack in the outline, with the mount's rivet holes."""
-    circles = rivet_holes()
-    material = Laminate.uniform(stack, outline.polygon) - holes(stack, circles)
     cx, cy = outline.centroid_mm
     text = Label(round(max(cx, mount.PAD_END_X_MM + 8.0), 3), round(cy, 3), 3.5, label)
-    return Part(name, material, circles, (), (text,))
+    return Part.cut(name, stack, outline.polygon, rivet_holes(), labels=(text,))
 
 
 def fin_outline_pair(outline: FinOutline) -> tuple[FinOutline, FinOutline]:

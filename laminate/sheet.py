@@ -9,7 +9,7 @@ from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 from shapely.geometry.base import BaseGeometry
 
-from laminate.features import Circle, Hinge, Label, jig_holes, sheet_outline
+from laminate.features import Circle, Hinge, Label, flexure_hinge, holes, jig_holes, sheet_outline
 from laminate.geometry import Laminate, polygons
 from laminate.materials import Stack
 
@@ -24,6 +24,16 @@ class Part:
     circles: tuple[Circle, ...] = ()
     hinges: tuple[Hinge, ...] = ()
     labels: tuple[Label, ...] = ()
+
+    @classmethod
+    def cut(cls, name: str, stack: Stack, outline: Polygon, circles: tuple[Circle, ...] = (),
+            hinges: tuple[Hinge, ...] = (), labels: tuple[Label, ...] = ()) -> "Part":
+        """A part of every layer in `outline`, with its round holes through all layers and its
+        flexure hinges cut from the rigid and adhesive layers."""
+        material = Laminate.uniform(stack, outline) - holes(stack, circles)
+        for h in hinges:
+            material = material - flexure_hinge(stack, h.a, h.b, h.width_mm, h.fold_deg, h.label)[0]
+        return cls(name, material, tuple(circles), tuple(hinges), tuple(labels))
 
     @cached_property
     def outline(self) -> Polygon:
