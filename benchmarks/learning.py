@@ -65,7 +65,8 @@ def run_synthetic(kind: str, name: str, seeds: int, iterations: int = 10, rollou
     return np.array(curves), np.array(updates)
 
 
-def run_sim(name: str, seeds: int, iterations: int = 10, rollouts: int = 20):
+def run_sim(name: str, seeds: int, iterations: int = 10, rollouts: int = 20, means: list | None = None):
+    """Learning curves and update times on sim:poppy; `means` collects each iteration's mean policy."""
     from learning.algos import make_algorithm
     from learning.envs import make
     from learning.runner import policy_for
@@ -85,6 +86,8 @@ def run_sim(name: str, seeds: int, iterations: int = 10, rollouts: int = 20):
             learner.tell(theta, out.rewards)
             updates.append(time.perf_counter() - t0)
             curve.append(float(env.rollout(policy.trajectories(learner.mean()[None]), rng).rewards[0]))
+            if means is not None:
+                means.append(learner.mean())
         curves.append(curve)
     return np.array(curves), np.array(updates)
 

@@ -235,7 +235,7 @@ def test_compiled_kinematics_match_the_rotation_chain():
         return out
 
     P, V = np.empty((3, 4, 2, E, 3)), np.empty((3, 4, 2, E, 3))
-    N, Hz = np.empty((3, 4, 2, 3)), np.empty((3, 4, 2, E))
+    N, Hz = np.empty((3, 4, 2, 3)), np.empty((3, 4, 2, E, 2))
     fin_kinematics(q, dq, c.shoulder, c.joint, unit(M.base_axis), unit(M.fin_axis), c.frame, c.fin_pts, c.fin_size,
                    P, V, N, Hz)
     for h in range(3):
@@ -247,3 +247,136 @@ def test_compiled_kinematics_match_the_rotation_chain():
             for side in range(2):
                 d = P[h, s, side, 1:] - P[h, s, side, :1]
                 assert np.allclose(d @ N[h, s, side], 0.0, atol=1e-9)  # the elements lie in the fin plane
+            # half the rise of each element across its span and its chord extents
+            Rb, Rf = _rot(M.base_axis, q[h, s, 2]), _rot(M.fin_axis, q[h, s, 0])
+            rise = np.abs((Rb @ Rf @ c.frame)[2, :2]) * c.fin_size / 2
+            assert np.allclose(Hz[h, s, 0], rise, atol=1e-12)
+
+
+# the compiled solve -------------------------------------------------------------------------------
+def test_immersed_depth_is_the_mean_of_the_ramp_over_the_element():
+    from learning.sim.kernel import immersed_depth
+
+    u = (np.arange(400) + 0.5) / 400 * 2 - 1  # midpoints on [-1, 1]
+    for w1, w2 in ((0.3, 0.2), (0.05, 0.4), (0.2, 1e-5), (0.0, 0.0)):
+        for d in np.linspace(-0.8, 0.8, 33) + 0.013:  # off the kink of the w = 0 ramp
+            exact = np.maximum(0.0, d + w1 * u[:, None] + w2 * u[None, :]).mean()
+            value, slope = immersed_depth(d, w1, w2)
+            assert value == pytest.approx(exact, abs=1e-5)
+            h = 1e-6
+            numeric = (immersed_depth(d + h, w1, w2)[0] - immersed_depth(d - h, w1, w2)[0]) / (2 * h)
+            assert slope == pytest.approx(numeric, abs=1e-5)
+
+
+def test_the_element_jacobian_is_the_derivative_of_the_element_law():
+    from learning.sim.rft import element_force, tilt_terms, plate_angles, normalised, POPPY_LP
+
+    coef, _ = normalised(POPPY_LP)
+    rng = np.random.default_rng(11)
+    f, jac, fp, fm, dummy = np.empty(3), np.empty((3, 2)), np.empty(3), np.empty(3), np.empty((3, 2))
+    normals = list(rng.normal(size=(60, 3))) + [np.array([0.0, 0.0, 1.0])] * 10  # tilted, then horizontal
+    for n in normals:
+        n = n / np.linalg.norm(n)
+        e2, c2b, s2b = plate_angles(n)
+        a = tilt_terms(coef, c2b, s2b)
+        d = rng.normal(size=3) * 0.3
+        args = (e2[0], e2[1], *a, coef[5:8].sum(), 0.7, 0.05)
+        element_force(d[0], d[1], d[2], *args, f, jac, True)
+        for j in range(2):
+            h = np.zeros(3)
+            h[j] = 1e-7
+            element_force(*(d + h), *args, fp, dummy, False)
+            element_force(*(d - h), *args, fm, dummy, False)
+            assert jac[:, j] == pytest.approx((fp - fm) / 2e-7, rel=1e-3, abs=1e-6)
+
+
+def _captured_systems(cfg=None, med="poppy", H=4, every=False):
+    """The systems a simulation of H random gaits solves and their solutions: the last solve's, or
+    every solve's (desert ground takes several passes)."""
+    c = Crawler(M, medium(med), SimConfig(**(cfg or {})))
+    pol = PeriodicPolicy(neutral=M.neutral_rad, limits=M.limits_rad)
+    q = pol.trajectories(np.random.default_rng(4).standard_normal((H, 4, 10)) * 0.3)
+    seen = []
+    solve = c._solve
+
+    def keep(*args, **kw):
+        u, norm = solve(*args, **kw)
+        seen.append((args, u, norm))
+        return u, norm
+
+    c._solve = keep
+    c.simulate(q, np.random.default_rng(5))
+    return seen if every else seen[-1]
+
+
+def test_the_system_jacobian_is_the_derivative_of_the_force_balance():
+    from learning.sim.kernel import system_residual
+
+    args, u, _ = _captured_systems()
+    start, el, sys_f, belly, model, _, _, scale = args[:8]
+    rng = np.random.default_rng(2)
+    r, J, rp, rm, Jd = np.empty(4), np.empty((4, 4)), np.empty(4), np.empty(4), np.empty((4, 4))
+    force, fjac = np.empty(3), np.empty((3, 2))
+    checked = 0
+    for b in rng.choice(len(u), 40, replace=False):
+        x = u[b] + rng.normal(size=4) * 0.1 * scale[b]  # near the solution, off it
+        system_residual(b, x, r, J, True, start, el, sys_f, belly, model, force, fjac)
+        for j in range(4):
+            h = np.zeros(4)
+            h[j] = 1e-6 * scale[b, j]
+            system_residual(b, x + h, rp, Jd, False, start, el, sys_f, belly, model, force, fjac)
+            system_residual(b, x - h, rm, Jd, False, start, el, sys_f, belly, model, force, fjac)
+            numeric = (rp - rm) / (2 * h[j])
+            assert J[:, j] == pytest.approx(numeric, rel=1e-3, abs=1e-4 * np.abs(numeric).max() + 1e-9)
+        checked += 1
+    assert checked == 40
+
+
+def test_every_sub_step_is_solved_to_tolerance():
+    for cfg in ({}, {"substeps": 4, "fin_grid": (8, 8)}):
+        _, u, norm = _captured_systems(cfg)
+        assert np.all(norm <= SimConfig().tol) and np.all(np.isfinite(u))
+    # on desert ground, where the fins can lift the body, every pass over the path (each sub-step
+    # started from its predecessor or from the last pass) solves all but a rare few
+    passes = _captured_systems(med="desert", H=60, every=True)
+    assert len(passes) >= 2
+    for _, u, norm in passes:
+        assert np.mean(norm <= SimConfig().tol) > 0.998 and np.all(np.isfinite(u))
+
+
+def test_ground_fields_are_sampled_bilinearly_and_held_at_the_edge():
+    from learning.sim.media import Fields
+
+    rng = np.random.default_rng(3)
+    zeta, surface = rng.uniform(0.5, 1.5, (2, 5, 5)), rng.normal(0, 0.1, (2, 5, 5))
+    f = Fields(-2.0, 1.0, zeta, surface)
+    nodes = np.array([[[-2.0, -2.0], [0.0, 1.0]], [[1.0, -1.0], [2.0 - 1e-9, 2.0 - 1e-9]]])
+    z, s = f.sample(nodes)
+    assert z[0, 0] == pytest.approx(zeta[0, 0, 0]) and s[0, 1] == pytest.approx(surface[0, 2, 3])
+    assert z[1, 0] == pytest.approx(zeta[1, 3, 1]) and z[1, 1] == pytest.approx(zeta[1, 4, 4], abs=1e-6)
+    z, s = f.sample(np.array([[[-1.5, -2.0]], [[0.25, 0.5]]]))
+    assert z[0, 0] == pytest.approx((zeta[0, 0, 0] + zeta[0, 1, 0]) / 2)
+    g = zeta[1, 2:4, 2:4]
+    assert z[1, 0] == pytest.approx(g[0, 0] * 0.375 + g[1, 0] * 0.125 + g[0, 1] * 0.375 + g[1, 1] * 0.125)
+    far, _ = f.sample(np.array([[[-50.0, -50.0]], [[50.0, 50.0]]]))
+    assert far[0, 0] == pytest.approx(zeta[0, 0, 0]) and far[1, 0] == pytest.approx(zeta[1, 4, 4], abs=1e-5)
+
+
+def test_elements_span_the_extent_of_their_second_moments():
+    from shapely.geometry import MultiPolygon, Polygon, box
+
+    from learning.sim.crawler import equivalent_extent, raster
+
+    assert equivalent_extent(box(0, 0, 2, 1)) == pytest.approx((2.0, 1.0))  # a rectangle: its sides
+    # a right triangle with legs 2 and 1: var x = 2^2 / 18
+    assert equivalent_extent(Polygon([(0, 0), (2, 0), (0, 1)])) == pytest.approx((np.sqrt(12 * 4 / 18), np.sqrt(12 / 18)))
+    frame = box(0, 0, 4, 4).difference(box(1, 1, 3, 3))  # a hole counts negative: var x = (4^4 - 2^4) / 12 / 12
+    assert equivalent_extent(frame)[0] == pytest.approx(np.sqrt(12 * (256 - 16) / 144))
+    two = MultiPolygon([box(0, 0, 1, 1), box(3, 0, 4, 1)])  # two parts: var x = 1/12 + 1.5^2
+    assert equivalent_extent(two)[0] == pytest.approx(np.sqrt(1 + 12 * 2.25))
+    fin = Polygon(np.asarray(M.fin_mm) * 0.1)
+    pts, areas, sizes = raster(fin, 6, 5)
+    assert areas.sum() == pytest.approx(fin.area) and np.all(sizes > 0)
+    strip = (fin.bounds[2] - fin.bounds[0]) / 6
+    assert np.median(sizes[:, 0]) == pytest.approx(strip)  # the inner elements are full-width rectangles
+    assert np.all(sizes[:, 0] <= np.sqrt(3) * strip + 1e-9)  # the widest spread of any area within a strip

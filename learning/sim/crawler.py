@@ -12,9 +12,11 @@ Model (granular-rft.md, "a fast quasi-static crawler model"):
   (rate independent) and are regularised by |d| / sqrt(|d|^2 + eps^2), with eps a fraction of the
   sub-step's largest fin displacement, so a finer sub-division of the same path converges and a
   held pose yields nothing. The body height is a static equilibrium variable: its change does not
-  move the elements through the sand.
-- On homogeneous ground the sub-steps are independent and are solved all at once; heterogeneous
-  ground (desert) is solved by fixed-point passes over the body path.
+  move the elements through the sand. An element's depth is its mean depth over its area (its
+  depth varies linearly across its span and its chord extents), so it enters the sand smoothly.
+- On homogeneous ground the sub-steps are independent; each rollout's are solved in order, each
+  from its predecessor's solution, rollouts in parallel. Heterogeneous ground (desert) is solved
+  by fixed-point passes over the body path.
 Units inside: cm, N, rad.
 """
 from __future__ import annotations
@@ -26,7 +28,7 @@ from shapely.geometry import Polygon, box
 
 from learning.sim.media import Fields, Medium, sample_fields
 from learning.sim.morphology import JOINTS, Morphology
-from learning.sim.kernel import assemble, fin_forces, fin_kinematics, solve_systems
+from learning.sim.kernel import assemble, disturbance, fin_forces, fin_kinematics, solve_systems, world_points
 from learning.sim.rft import plate_angles, tilt_terms
 
 G = 9.81  # m/s^2
@@ -39,7 +41,7 @@ STEP_CLAMP = 3.0  # a sub-step moves the body at most 3x the largest fin displac
 class SimConfig:
     substeps: int = 2  # sub-steps per joint segment
     quadrature: str = "midpoint"  # midpoint | gauss2 (two Gauss points per sub-step)
-    fin_grid: tuple[int, int] = (5, 4)  # fin elements: strips along the span, bands across each strip
+    fin_grid: tuple[int, int] = (6, 5)  # fin elements: strips along the span, bands across each strip
     belly_grid: tuple[int, int] = (3, 2)
     apex_grid: tuple[int, int] = (2, 3)  # along the flap, across it
     newton_iters: int = 25
@@ -60,7 +62,8 @@ class SimConfig:
 def raster(poly: Polygon, nx: int, ny: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Area elements of a polygon: nx strips across x, each strip's piece of the polygon cut into ny
     bands across its own y extent (a grid that follows the outline). Returns centroids (E, 2),
-    areas (E,) and the extents (E, 2) of each element."""
+    areas (E,) and the extents (E, 2) of each element (`equivalent_extent`), over which its depth
+    below the sand is spread."""
     x0, _, x1, _ = poly.bounds
     xs = np.linspace(x0, x1, nx + 1)
     cents, areas, sizes = [], [], []
@@ -74,11 +77,29 @@ def raster(poly: Polygon, nx: int, ny: int) -> tuple[np.ndarray, np.ndarray, np.
             piece = strip.intersection(box(xs[i], ys[j], xs[i + 1], ys[j + 1]))
             if piece.area > 1e-12 * poly.area:
                 c = piece.centroid
-                bx0, by0, bx1, by1 = piece.bounds
                 cents.append((c.x, c.y))
                 areas.append(piece.area)
-                sizes.append((bx1 - bx0, by1 - by0))
+                sizes.append(equivalent_extent(piece))
     return np.array(cents), np.array(areas), np.array(sizes)
+
+
+def equivalent_extent(piece) -> tuple[float, float]:
+    """Side lengths (x, y) of the rectangle with the piece's second moments about its centroid:
+    sqrt(12 var) per axis, the piece's bounding box for a rectangle, less for a sliver."""
+    total = np.zeros(5)  # area, Sx, Sy, Sxx, Syy (Green's theorem over every ring; holes count negative)
+    polygons = [g for g in getattr(piece, "geoms", [piece]) if g.geom_type == "Polygon"]
+    for g in polygons:
+        for k, ring in enumerate([g.exterior, *g.interiors]):
+            xy = np.asarray(ring.coords)
+            x0, y0, x1, y1 = xy[:-1, 0], xy[:-1, 1], xy[1:, 0], xy[1:, 1]
+            cross = x0 * y1 - x1 * y0
+            sign = 1.0 if ring.is_ccw == (k == 0) else -1.0
+            total += sign * np.array([cross.sum() / 2, ((x0 + x1) * cross).sum() / 6, ((y0 + y1) * cross).sum() / 6,
+                                      ((x0 * x0 + x0 * x1 + x1 * x1) * cross).sum() / 12,
+                                      ((y0 * y0 + y0 * y1 + y1 * y1) * cross).sum() / 12])
+    a, sx, sy, sxx, syy = total
+    vx, vy = max(sxx / a - (sx / a) ** 2, 0.0), max(syy / a - (sy / a) ** 2, 0.0)
+    return float(np.sqrt(12 * vx)), float(np.sqrt(12 * vy))
 
 
 def unit(axis) -> np.ndarray:
@@ -182,13 +203,13 @@ class Crawler:
         B = H * S
         E = len(self.fin_pts)
         P, V = np.empty((H, S, 2, E, 3)), np.empty((H, S, 2, E, 3))
-        Nrm, Hz = np.empty((H, S, 2, 3)), np.empty((H, S, 2, E))
+        Nrm, Hz = np.empty((H, S, 2, 3)), np.empty((H, S, 2, E, 2))
         m = self.morphology
         fin_kinematics(at, dq, self.shoulder, self.joint, unit(m.base_axis), unit(m.fin_axis), self.frame,
                        self.fin_pts, self.fin_size, P, V, Nrm, Hz)
         mid = P.reshape(B, 2 * E, 3)
         delta = V.reshape(B, 2 * E, 3)
-        hz = Hz.reshape(B, 2 * E)
+        hz = Hz.reshape(B, 2 * E, 2)
         e2b, c2b, s2b = plate_angles(Nrm.reshape(B, 2, 3))  # per fin and sub-step
         coef = np.asarray(self.medium.coef)
         ab = tilt_terms(coef, c2b, s2b)  # (B, 2, 6)
@@ -201,39 +222,45 @@ class Crawler:
         sink = self.weight / (zeta0 * self.belly_area)  # static sinkage of the belly alone
         Dn = D + self.medium.eps_floor_cm
         scale = np.stack([Dn, Dn, Dn / self.length_cm, np.full(B, max(sink, 1e-3))], axis=1)
-        u = np.zeros((B, 4))
-        u[:, 3] = -sink
+        cold = np.zeros((B, 4))  # at rest, the belly at its static sinkage
+        cold[:, 3] = -sink
+        u = cold
         pose = np.zeros((H, S + 1, 3))
         model = np.array([self.medium.belly_mu, self.weight, self.length_cm, float(np.sum(coef[5:8]))])
         belly = np.column_stack([self.belly_pts, self.belly_share])
         na = len(self.apex_pts)
         margin = SAND_MARGIN * sink
+        fin_area = np.tile(self.fin_area, 2)
         passes = cfg.picard_passes if (fields is not None or self.medium.kappa > 0) else 1
         disturbed = None
+        xy = self._world(pose, mid) if fields is not None else None  # elements along the current path
         for k_pass in range(passes):
-            zeta, belly_zeta, surface = self._ground(fields, pose, mid, zeta0, disturbed)
+            zeta, belly_zeta, surface = self._ground(fields, pose, xy, zeta0, disturbed)
             zeta = np.broadcast_to(np.asarray(zeta, dtype=float), (B, 2 * E + na))
             surface = np.broadcast_to(np.asarray(surface, dtype=float), (B, 2 * E + na))
             sys_f = np.column_stack([eps, np.broadcast_to(belly_zeta * self.belly_area, (B,)),
                                      np.full(B, BELLY_SMOOTH * sink)])
-            start, el, is_fin = assemble(mid, delta, hz, e2b, ab, np.tile(self.fin_area, 2), E, self.apex_pts,
-                                         self.apex_half_height, ae2[0], apex_ab, self.apex_area, zeta, surface,
-                                         margin)
-            u, norm = self._solve(start, el, sys_f, belly, model, u, scale)
-            if np.min(u[:, 3]) < -0.5 * margin:  # sank toward the cut-off: solve again keeping every element
-                margin = np.inf
-                start, el, is_fin = assemble(mid, delta, hz, e2b, ab, np.tile(self.fin_area, 2), E, self.apex_pts,
-                                             self.apex_half_height, ae2[0], apex_ab, self.apex_area, zeta, surface,
-                                             margin)
-                u, norm = self._solve(start, el, sys_f, belly, model, u, scale)
+            # the first pass starts each sub-step from the one before it; later ones from the last pass
+            chain = S if k_pass == 0 else 1
+            while True:
+                start, el, is_fin = assemble(mid, delta, hz, e2b, ab, fin_area, E, self.apex_pts, self.apex_half_height,
+                                             ae2[0], apex_ab, self.apex_area, zeta, surface, margin)
+                u, norm = self._solve(start, el, sys_f, belly, model, u, cold, scale, chain)
+                deepest = -float(np.min(u[:, 3]))
+                if deepest <= 0.5 * margin:
+                    break
+                # sank toward the cut-off: keep every element the body could reach and solve again
+                margin, chain = 4.0 * deepest, 1
             new_pose = self._integrate(u.reshape(H, S, 4))
             change = np.max(np.abs(new_pose[..., :2] - pose[..., :2])) if passes > 1 else 0.0
             pose = new_pose
+            if passes > 1:
+                xy = self._world(pose, mid)
             if self.medium.kappa > 0:
                 depth_now = surface.reshape(H, S, -1) - np.concatenate(
                     [mid[..., 2], np.broadcast_to(self.apex_pts[:, 2], (B, na))], axis=1).reshape(H, S, -1) \
                     - u[:, 3].reshape(H, S, 1)
-                previous, disturbed = disturbed, self._disturbance(pose, mid, depth_now, segment)
+                previous, disturbed = disturbed, self._disturbance(xy, depth_now, segment)
                 if previous is not None and np.array_equal(previous, disturbed) and change < cfg.picard_tol_cm:
                     break
             elif change < cfg.picard_tol_cm:
@@ -245,60 +272,46 @@ class Crawler:
         return SimResult(reward=pose[:, -1, 0] - pose[:, 0, 0], path=pose, sinkage=h, fin_force=F.reshape(H, S, 3),
                          belly_load=N, converged=(norm.reshape(H, S) <= 10 * self.config.tol).all(axis=1))
 
-    def _solve(self, start, el, sys_f, belly, model, u0, scale):
+    def _solve(self, start, el, sys_f, belly, model, u0, cold, scale, chain=1):
         cfg = self.config
         dt = np.float64 if cfg.dtype == "float64" else np.float32
         B = start.shape[0] - 1
         u = np.empty((B, 4))
         norm = np.full(B, np.inf)
         iters = np.empty(B, dtype=np.int64)
-        solve_systems(start, np.asarray(el, dtype=dt), np.asarray(sys_f, dtype=dt), np.asarray(belly, dtype=dt), model, u0, scale, cfg.tol,
-                      cfg.newton_iters, 1e-7, STEP_CLAMP, u, norm, iters)
+        solve_systems(start, np.asarray(el, dtype=dt), np.asarray(sys_f, dtype=dt), np.asarray(belly, dtype=dt), model,
+                      u0, cold, scale, cfg.tol, cfg.newton_iters, STEP_CLAMP, chain, u, norm, iters)
         return u, norm
 
     def _world(self, pose: np.ndarray, mid: np.ndarray) -> np.ndarray:
         """World (x, y) of every element (H, S, E', 2), fins then apex, along the body path."""
-        H = pose.shape[0]
-        at = 0.5 * (pose[:, 1:] + pose[:, :-1])  # body pose during each sub-step (H, S, 3)
-        S = at.shape[1]
-        pts = np.concatenate([mid.reshape(H, S, -1, 3), np.broadcast_to(self.apex_pts, (H, S) + self.apex_pts.shape)],
-                             axis=2)
-        c, s = np.cos(at[..., 2])[..., None], np.sin(at[..., 2])[..., None]
-        wx = at[..., 0][..., None] + c * pts[..., 0] - s * pts[..., 1]
-        wy = at[..., 1][..., None] + s * pts[..., 0] + c * pts[..., 1]
-        return np.stack([wx, wy], axis=-1)
+        H, S = pose.shape[0], pose.shape[1] - 1
+        out = np.empty((H, S, mid.shape[1] + len(self.apex_pts), 2))
+        world_points(np.ascontiguousarray(pose), np.ascontiguousarray(mid), self.apex_pts, out)
+        return out
 
-    def _ground(self, fields: Fields | None, pose: np.ndarray, mid: np.ndarray, zeta0: float,
+    def _ground(self, fields: Fields | None, pose: np.ndarray, xy: np.ndarray | None, zeta0: float,
                 disturbed: np.ndarray | None = None):
         """(zeta per element (B, E'), belly zeta (B,), surface height (B, E')) along the current
-        body path; fin elements first, then the apex. Scalars on homogeneous, undisturbed ground.
-        `disturbed` (H, S, E') in {0, 1} weakens zeta by (1 - kappa D)."""
+        body path, whose elements are at xy (H, S, E', 2); fin elements first, then the apex. Scalars
+        on homogeneous, undisturbed ground. `disturbed` (H, S, E') in {0, 1} weakens zeta by
+        (1 - kappa D)."""
         H, S = pose.shape[0], pose.shape[1] - 1
         B = H * S
         weaken = 1.0 if disturbed is None else (1.0 - self.medium.kappa * disturbed).reshape(B, -1)
         if fields is None:
             return (np.asarray(zeta0) if disturbed is None else zeta0 * weaken), np.asarray(zeta0), np.asarray(0.0)
-        xy = self._world(pose, mid)
         z_mult, surf = fields.sample(xy)
         b_mult, _ = fields.sample(0.5 * (pose[:, 1:, None, :2] + pose[:, :-1, None, :2]))
         return (zeta0 * z_mult).reshape(B, -1) * weaken, (zeta0 * b_mult[..., 0]).reshape(B), surf.reshape(B, -1)
 
-    def _disturbance(self, pose: np.ndarray, mid: np.ndarray, depth: np.ndarray, segment: np.ndarray) -> np.ndarray:
-        """D (H, S, E') = 1 where an element is in ground a fin stirred in an earlier joint segment:
-        the path is rasterised on a grid of one element's size, each cell keeping the first segment
-        in which a fin element was in the sand there."""
-        H = pose.shape[0]
-        xy = self._world(pose, mid)
+    def _disturbance(self, xy: np.ndarray, depth: np.ndarray, segment: np.ndarray) -> np.ndarray:
+        """D (H, S, E') = 1 where an element at xy (H, S, E', 2) is in ground stirred in an earlier
+        joint segment (kernel.disturbance), on cells of one fin element's size."""
         cell = max(float(np.sqrt(self.fin_area.mean())), 1e-6)
-        ij = np.floor(xy / cell).astype(np.int64)
-        ij -= ij.reshape(-1, 2).min(axis=0)
-        n = int(ij.max()) + 1
-        seg = np.broadcast_to(segment[None, :, None], depth.shape)
-        key = (np.arange(H)[:, None, None] * n + ij[..., 0]) * n + ij[..., 1]
-        first = np.full(H * n * n, np.iinfo(np.int64).max)
-        wet = depth > 0
-        np.minimum.at(first, key[wet], seg[wet])
-        return (first[key] < seg).astype(float)
+        out = np.empty(depth.shape)
+        disturbance(xy, np.ascontiguousarray(depth), segment.astype(np.int64), cell, out)
+        return out
 
     @staticmethod
     def _integrate(u: np.ndarray) -> np.ndarray:

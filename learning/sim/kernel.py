@@ -1,9 +1,12 @@
 """The compiled inner loop of the simulator: element forces, per-sub-step force balance and its
-Newton solve, one sub-step system per iteration of a parallel loop (numba).
+Newton solve, in parallel over rollouts (numba).
 
-The element law is `rft.plate_force` (the same function, compiled for scalars); elements arrive
-sorted by system with CSR offsets. Unknowns per system: u = (dx, dy, dyaw, h); residual: net
-(Fx, Fy, Mz / length, Fz - weight) / weight.
+The element law is `rft.element_force` (the law behind `rft.plate_force`, with its exact
+derivative); elements arrive sorted by system with CSR offsets. Unknowns per system:
+u = (dx, dy, dyaw, h); residual: net (Fx, Fy, Mz / length, Fz - weight) / weight, and its exact
+Jacobian, so each Newton step costs one pass over the elements. An element's immersion is the mean
+depth over its area (`immersed_depth`), so it enters the sand smoothly and a coarse raster of the
+fin stays close to a fine one.
 """
 from __future__ import annotations
 
@@ -12,47 +15,96 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from learning.sim.rft import element_force
+from learning.sim.rft import FAST, element_force
 
 
 @njit(cache=True)
 def smooth_positive(d, w):
-    """Mean of max(0, x) for x uniform on [d - w, d + w]: max(0, d) with its kink rounded off."""
+    """(mean of max(0, x) for x uniform on [d - w, d + w], its derivative in d): max(0, d) with its
+    kink rounded off."""
     if d >= w:
-        return d
+        return d, 1.0
     if d <= -w:
-        return 0.0
-    return (d + w) * (d + w) / (4.0 * w)
+        return 0.0, 0.0
+    return (d + w) * (d + w) / (4.0 * w), (d + w) / (2.0 * w)
 
 
 @njit(cache=True)
-def system_residual(b, u, out, start, el, sys_f, belly, model, force, soften=1.0):
-    """Residual of system b at u (4,) into out (4,). `force` (3,) is scratch space; `soften`
-    multiplies the force regulariser (continuation).
+def _ramp3(x):
+    """(max(0, x)^3 / 6, max(0, x)^2 / 2): the ramp integrated twice and once."""
+    if x <= 0.0:
+        return 0.0, 0.0
+    return x * x * x / 6.0, x * x / 2.0
 
-    el (M, 17): rx ry rz dx dy dz hz e2x e2y a0 a1 a2 a3 a4 a5 kA surface, one row per element;
+
+@njit(cache=True, fastmath=FAST)
+def immersed_depth(d, w1, w2):
+    """(mean depth below the surface, its derivative in d) of a plate element whose depth varies
+    linearly over it: d at the centre, +-w1 across one side and +-w2 across the other, i.e. the mean
+    of max(0, d + u1 + u2) for independent uniform u1 on [-w1, w1] and u2 on [-w2, w2]."""
+    if w1 < w2:
+        w1, w2 = w2, w1
+    if w2 <= 1e-3 * w1:  # one side dominates: the uniform spread is within 1e-6 relative of the exact one
+        return smooth_positive(d, w1 + w2)
+    if d >= w1 + w2:
+        return d, 1.0
+    if d <= -w1 - w2:
+        return 0.0, 0.0
+    a, da = _ramp3(d + w1 + w2)
+    b, db = _ramp3(d + w1 - w2)
+    c, dc = _ramp3(d - w1 + w2)
+    e, de = _ramp3(d - w1 - w2)
+    n = 4.0 * w1 * w2
+    return (a - b - c + e) / n, (da - db - dc + de) / n
+
+
+@njit(cache=True, fastmath=FAST)
+def system_residual(b, u, out, J, want_jac, start, el, sys_f, belly, model, force, fjac, soften=1.0):
+    """Residual of system b at u (4,) into out (4,) and, with want_jac, its Jacobian d out / d u
+    into J (4, 4). `force` (3,) and `fjac` (3, 2) are scratch space; `soften` multiplies the force
+    regulariser (continuation).
+
+    el (M, 18): rx ry rz dx dy dz w1 w2 e2x e2y a0 a1 a2 a3 a4 a5 kA surface, one row per element
+    (w1, w2: half the vertical extent of the element across its span and across its chord);
     sys_f (B, 3): eps, belly_k, belly_width; belly (P, 3): px, py, share;
     model (4,): mu, weight, length, alpha1."""
     ux, uy, upsi, uh = u[0], u[1], u[2], u[3]
     eps = sys_f[b, 0] * soften
-    Fx = 0.0
-    Fy = 0.0
-    Fz = 0.0
-    Mz = 0.0
+    for i in range(4):
+        out[i] = 0.0
+        for j in range(4):
+            J[i, j] = 0.0
     for i in range(start[b], start[b + 1]):
+        depth, slope = immersed_depth(el[i, 17] - el[i, 2] - uh, el[i, 6], el[i, 7])
+        if depth <= 0.0:
+            continue
         rx = el[i, 0]
         ry = el[i, 1]
         dx = el[i, 3] + ux - upsi * ry
         dy = el[i, 4] + uy + upsi * rx
-        depth = smooth_positive(el[i, 16] - el[i, 2] - uh, el[i, 6])
-        element_force(dx, dy, el[i, 5], el[i, 7], el[i, 8], el[i, 9], el[i, 10], el[i, 11], el[i, 12],
-                      el[i, 13], el[i, 14], model[3], el[i, 15] * depth, eps, force)
-        Fx += force[0]
-        Fy += force[1]
-        Fz += force[2]
-        Mz += rx * force[1] - ry * force[0]
+        k = el[i, 16] * depth
+        element_force(dx, dy, el[i, 5], el[i, 8], el[i, 9], el[i, 10], el[i, 11], el[i, 12], el[i, 13],
+                      el[i, 14], el[i, 15], model[3], k, eps, force, fjac, want_jac)
+        out[0] += force[0]
+        out[1] += force[1]
+        out[2] += rx * force[1] - ry * force[0]
+        out[3] += force[2]
+        if want_jac:
+            dk = -slope / depth  # d F / d uh = F d ln k / d uh
+            for r in range(3):
+                row = r if r < 2 else 3
+                J[row, 0] += fjac[r, 0]
+                J[row, 1] += fjac[r, 1]
+                J[row, 2] += rx * fjac[r, 1] - ry * fjac[r, 0]
+                J[row, 3] += force[r] * dk
+            for c in range(2):
+                J[2, c] += rx * fjac[1, c] - ry * fjac[0, c]
+            J[2, 2] += rx * (rx * fjac[1, 1] - ry * fjac[1, 0]) - ry * (rx * fjac[0, 1] - ry * fjac[0, 0])
+            J[2, 3] += (rx * force[1] - ry * force[0]) * dk
     h_w = sys_f[b, 2]
-    N = sys_f[b, 1] * smooth_positive(-uh, h_w)
+    sp, dsp = smooth_positive(-uh, h_w)
+    N = sys_f[b, 1] * sp
+    dN = -sys_f[b, 1] * dsp
     mu = model[0]
     for p in range(belly.shape[0]):
         px = belly[p, 0]
@@ -60,15 +112,42 @@ def system_residual(b, u, out, start, el, sys_f, belly, model, force, soften=1.0
         bx = ux - upsi * py
         by = uy + upsi * px
         bn = math.sqrt(bx * bx + by * by + eps * eps)
-        s = mu * N * belly[p, 2] / bn
-        Fx -= s * bx
-        Fy -= s * by
-        Mz -= px * s * by - py * s * bx
+        c = mu * belly[p, 2]
+        s = c * N / bn
+        out[0] -= s * bx
+        out[1] -= s * by
+        out[2] -= px * s * by - py * s * bx
+        if want_jac:
+            # F = -s b: dF/db = -s (I - b b^T / bn^2), dF/duh = -c dN b / bn
+            ixx = -s * (1.0 - bx * bx / (bn * bn))
+            iyy = -s * (1.0 - by * by / (bn * bn))
+            ixy = s * bx * by / (bn * bn)
+            gx = -c * dN * bx / bn
+            gy = -c * dN * by / bn
+            # columns: ux -> b (1, 0), uy -> b (0, 1), upsi -> b (-py, px)
+            fx = (ixx, ixy, -py * ixx + px * ixy)
+            fy = (ixy, iyy, -py * ixy + px * iyy)
+            for col in range(3):
+                J[0, col] += fx[col]
+                J[1, col] += fy[col]
+                J[2, col] += px * fy[col] - py * fx[col]
+            J[0, 3] += gx
+            J[1, 3] += gy
+            J[2, 3] += px * gy - py * gx
+    out[3] += N
     w = model[1]
-    out[0] = Fx / w
-    out[1] = Fy / w
-    out[2] = Mz / model[2] / w
-    out[3] = (Fz + N - w) / w
+    L = model[2]
+    out[0] /= w
+    out[1] /= w
+    out[2] /= L * w
+    out[3] = (out[3] - w) / w
+    if want_jac:
+        J[3, 3] += dN
+        for j in range(4):
+            J[0, j] /= w
+            J[1, j] /= w
+            J[2, j] /= L * w
+            J[3, j] /= w
 
 
 @njit(cache=True)
@@ -120,39 +199,32 @@ def _merit(r):
 
 
 @njit(cache=True)
-def newton(b, x, scale_b, lo3, hi3, start, el, sys_f, belly, model, tol, iters, fd, clamp, soften, work):
-    """Damped chord-Newton on the scaled unknowns x (4,) of system b, in place; returns
-    (max-norm of the residual, iterations)."""
+def newton(b, x, scale_b, lo3, hi3, start, el, sys_f, belly, model, tol, iters, clamp, soften, work):
+    """Damped Newton on the scaled unknowns x (4,) of system b, in place, with the exact Jacobian
+    taken at every trial point (so an accepted step brings its own); returns (max-norm of the
+    residual, iterations)."""
     force, u, r, rt, step = work[0, :3], work[1], work[2], work[3], work[4]
+    fjac = np.empty((3, 2))
     J = np.empty((4, 4))
+    Jt = np.empty((4, 4))
     for j in range(4):
         u[j] = x[j] * scale_b[j]
-    system_residual(b, u, r, start, el, sys_f, belly, model, force, soften)
+    system_residual(b, u, r, J, True, start, el, sys_f, belly, model, force, fjac, soften)
     n0 = _norm(r)
     m0 = _merit(r)
     k = 0
-    fresh = False  # the Jacobian was taken at the current point
-    have_j = False
     while k < iters and n0 > tol:
         k += 1
-        if not have_j:
-            for j in range(4):
-                for i in range(4):
-                    u[i] = x[i] * scale_b[i]
-                u[j] = (x[j] + fd) * scale_b[j]
-                system_residual(b, u, rt, start, el, sys_f, belly, model, force, soften)
-                for i in range(4):
-                    J[i, j] = (rt[i] - r[i]) / fd
-            have_j = True
-            fresh = True
         for i in range(4):
             rt[i] = -r[i]
+            for j in range(4):
+                J[i, j] *= scale_b[j]
         if not solve4(J, rt, step):
             break
         t = 1.0
         improved = False
         m1 = m0
-        for _ in range(12):
+        for _ in range(30):
             for i in range(4):
                 xi = x[i] + t * step[i]
                 if i < 3:
@@ -160,32 +232,30 @@ def newton(b, x, scale_b, lo3, hi3, start, el, sys_f, belly, model, tol, iters, 
                 else:
                     xi = min(max(xi, lo3), hi3)
                 u[i] = xi * scale_b[i]
-            system_residual(b, u, rt, start, el, sys_f, belly, model, force, soften)
+            system_residual(b, u, rt, Jt, True, start, el, sys_f, belly, model, force, fjac, soften)
             m1 = _merit(rt)
             if m1 < m0:
                 improved = True
                 break
             t *= 0.5
         if not improved:
-            if fresh:
-                break
-            have_j = False  # an old Jacobian led nowhere: take a new one here and retry
-            continue
+            break
         for i in range(4):
             x[i] = u[i] / scale_b[i]
             r[i] = rt[i]
-        # keep the Jacobian while it converges fast (chord Newton); refresh when it slows
-        have_j = m1 < 0.0625 * m0
-        fresh = False
+            for j in range(4):
+                J[i, j] = Jt[i, j]
         m0 = m1
         n0 = _norm(r)
     return n0, k
 
 
 @njit(cache=True)
-def solve_one(b, guess, start, el, sys_f, belly, model, scale, tol, iters, fd, clamp, u_out, norm_out, iters_out):
-    """System b from the initial guess (4,); a system Newton cannot solve directly is solved by
-    continuation from a softer regulariser (8, 4, 2 and 1 times eps), each stage from the last."""
+def solve_one(b, guess, cold, start, el, sys_f, belly, model, scale, tol, iters, clamp, u_out, norm_out, iters_out):
+    """System b from the initial guess (4,); if Newton cannot solve it from there (a guess can sit
+    where the Jacobian is singular, e.g. a body lifted off the sand), from the cold guess (4,); if not
+    from there either, by continuation from a softer regulariser (8, 4, 2 and 1 times eps) starting
+    at the cold guess, each stage from the last."""
     work = np.zeros((5, 4))
     x = np.empty(4)
     x0 = np.empty(4)
@@ -194,30 +264,38 @@ def solve_one(b, guess, start, el, sys_f, belly, model, scale, tol, iters, fd, c
     h_hi = sys_f[b, 2]
     pull = 0.0
     for i in range(start[b], start[b + 1]):
-        top = el[i, 16] - el[i, 2] + el[i, 6]
+        top = el[i, 17] - el[i, 2] + el[i, 6] + el[i, 7]
         if top > h_hi:
             h_hi = top
-        pull += el[i, 15] * max(top, 0.0)
+        pull += el[i, 16] * max(top, 0.0)
     h_lo = -2.0 * (model[1] + pull) / sys_f[b, 1] - sys_f[b, 2]
     lo3 = h_lo / scale[b, 3]
     hi3 = h_hi / scale[b, 3]
-    for j in range(4):
-        x0[j] = guess[j] / scale[b, j]
-        if j < 3:
-            x0[j] = min(max(x0[j], -clamp), clamp)
-    x0[3] = min(max(x0[3], lo3), hi3)
-    for j in range(4):
-        x[j] = x0[j]
-    n, k = newton(b, x, scale[b], lo3, hi3, start, el, sys_f, belly, model, tol, iters, fd, clamp, 1.0, work)
-    if n > tol:
+    k = 0
+    n = np.inf
+    for attempt in range(3):
+        start_from = guess if attempt == 0 else cold
+        if attempt == 1 and np.all(guess == cold):
+            continue
+        for j in range(4):
+            x0[j] = start_from[j] / scale[b, j]
+            if j < 3:
+                x0[j] = min(max(x0[j], -clamp), clamp)
+        x0[3] = min(max(x0[3], lo3), hi3)
         for j in range(4):
             x[j] = x0[j]
-        soften = 8.0
-        while soften >= 1.0:
-            n, kk = newton(b, x, scale[b], lo3, hi3, start, el, sys_f, belly, model, tol, iters, fd, clamp,
-                           soften, work)
+        if attempt < 2:
+            n, kk = newton(b, x, scale[b], lo3, hi3, start, el, sys_f, belly, model, tol, iters, clamp, 1.0, work)
             k += kk
-            soften *= 0.5
+        else:
+            soften = 8.0
+            while soften >= 1.0:
+                n, kk = newton(b, x, scale[b], lo3, hi3, start, el, sys_f, belly, model, tol, iters, clamp,
+                               soften, work)
+                k += kk
+                soften *= 0.5
+        if n <= tol:
+            break
     for j in range(4):
         u_out[b, j] = x[j] * scale[b, j]
     norm_out[b] = n
@@ -225,11 +303,25 @@ def solve_one(b, guess, start, el, sys_f, belly, model, scale, tol, iters, fd, c
 
 
 @njit(parallel=True, cache=True)
-def solve_systems(start, el, sys_f, belly, model, u0, scale, tol, iters, fd, clamp, u_out, norm_out, iters_out):
-    """Solve every system from its initial guess u0, in parallel; each is independent, so the result
-    does not depend on the number of threads."""
-    for b in prange(start.shape[0] - 1):
-        solve_one(b, u0[b], start, el, sys_f, belly, model, scale, tol, iters, fd, clamp, u_out, norm_out, iters_out)
+def solve_systems(start, el, sys_f, belly, model, u0, cold, scale, tol, iters, clamp, chain, u_out, norm_out,
+                  iters_out):
+    """Solve every system, in parallel over chains of `chain` consecutive systems (one rollout's
+    sub-steps). chain = 1: each system from its guess u0; chain > 1: the first of a chain from u0,
+    each later one from its predecessor's solution in scaled units (the body moves smoothly along
+    a rollout). `cold` (B, 4) is the fallback guess. Chains are independent, so the result does not
+    depend on the number of threads."""
+    B = start.shape[0] - 1
+    guess = np.empty((B, 4))
+    for c in prange(B // chain):
+        for b in range(c * chain, (c + 1) * chain):
+            if b == c * chain:
+                for j in range(4):
+                    guess[b, j] = u0[b, j]
+            else:
+                for j in range(4):
+                    guess[b, j] = u_out[b - 1, j] / scale[b - 1, j] * scale[b, j]
+            solve_one(b, guess[b], cold[b], start, el, sys_f, belly, model, scale, tol, iters, clamp, u_out,
+                      norm_out, iters_out)
 
 
 @njit(parallel=True, cache=True)
@@ -238,6 +330,7 @@ def fin_forces(start, el, sys_f, model, is_fin, u, out):
     B = start.shape[0] - 1
     for b in prange(B):
         force = np.empty(3)
+        fjac = np.empty((3, 2))
         out[b, 0] = 0.0
         out[b, 1] = 0.0
         out[b, 2] = 0.0
@@ -246,29 +339,29 @@ def fin_forces(start, el, sys_f, model, is_fin, u, out):
                 continue
             dx = el[i, 3] + u[b, 0] - u[b, 2] * el[i, 1]
             dy = el[i, 4] + u[b, 1] + u[b, 2] * el[i, 0]
-            depth = smooth_positive(el[i, 16] - el[i, 2] - u[b, 3], el[i, 6])
-            element_force(dx, dy, el[i, 5], el[i, 7], el[i, 8], el[i, 9], el[i, 10], el[i, 11], el[i, 12],
-                          el[i, 13], el[i, 14], model[3], el[i, 15] * depth, sys_f[b, 0], force)
+            depth = immersed_depth(el[i, 17] - el[i, 2] - u[b, 3], el[i, 6], el[i, 7])[0]
+            element_force(dx, dy, el[i, 5], el[i, 8], el[i, 9], el[i, 10], el[i, 11], el[i, 12], el[i, 13],
+                          el[i, 14], el[i, 15], model[3], el[i, 16] * depth, sys_f[b, 0], force, fjac, False)
             out[b, 0] += force[0]
             out[b, 1] += force[1]
             out[b, 2] += force[2]
 
 
-@njit(cache=True)
+@njit(parallel=True, cache=True)
 def assemble(mid, delta, hz, e2b, ab, fin_area, per_side, apex_pts, apex_hz, apex_e2, apex_ab, apex_area,
              zeta, surface, margin):
     """The element rows of every system (fins, then apex), keeping only elements whose lowest point
-    is within `margin` of the surface: (start (B+1,), el (M, 17), is_fin (M,)).
+    is within `margin` of the surface: (start (B+1,), el (M, 18), is_fin (M,)).
 
-    mid, delta (B, Ef, 3), hz (B, Ef), e2b (B, 2, 2) and ab (B, 2, 6) per fin; zeta and surface
-    (B, Ef + na), broadcast views allowed."""
-    B, Ef = hz.shape
+    mid, delta (B, Ef, 3), hz (B, Ef, 2), e2b (B, 2, 2) and ab (B, 2, 6) per fin; apex_hz (na,);
+    zeta and surface (B, Ef + na), broadcast views allowed."""
+    B, Ef = hz.shape[0], hz.shape[1]
     na = apex_pts.shape[0]
     count = np.zeros(B + 1, dtype=np.int64)
-    for b in range(B):
+    for b in prange(B):
         n = 0
         for e in range(Ef):
-            if mid[b, e, 2] - hz[b, e] < surface[b, e] + margin:
+            if mid[b, e, 2] - hz[b, e, 0] - hz[b, e, 1] < surface[b, e] + margin:
                 n += 1
         for a in range(na):
             if apex_pts[a, 2] - apex_hz[a] < surface[b, Ef + a] + margin:
@@ -276,23 +369,24 @@ def assemble(mid, delta, hz, e2b, ab, fin_area, per_side, apex_pts, apex_hz, ape
         count[b + 1] = n
     start = np.cumsum(count)
     M = start[B]
-    el = np.empty((M, 17))
+    el = np.empty((M, 18))
     is_fin = np.empty(M, dtype=np.bool_)
-    for b in range(B):
+    for b in prange(B):
         i = start[b]
         for e in range(Ef):
-            if mid[b, e, 2] - hz[b, e] < surface[b, e] + margin:
+            if mid[b, e, 2] - hz[b, e, 0] - hz[b, e, 1] < surface[b, e] + margin:
                 side = e // per_side
                 for k in range(3):
                     el[i, k] = mid[b, e, k]
                     el[i, 3 + k] = delta[b, e, k]
-                el[i, 6] = hz[b, e]
-                el[i, 7] = e2b[b, side, 0]
-                el[i, 8] = e2b[b, side, 1]
+                el[i, 6] = hz[b, e, 0]
+                el[i, 7] = hz[b, e, 1]
+                el[i, 8] = e2b[b, side, 0]
+                el[i, 9] = e2b[b, side, 1]
                 for k in range(6):
-                    el[i, 9 + k] = ab[b, side, k]
-                el[i, 15] = zeta[b, e] * fin_area[e]
-                el[i, 16] = surface[b, e]
+                    el[i, 10 + k] = ab[b, side, k]
+                el[i, 16] = zeta[b, e] * fin_area[e]
+                el[i, 17] = surface[b, e]
                 is_fin[i] = True
                 i += 1
         for a in range(na):
@@ -301,12 +395,13 @@ def assemble(mid, delta, hz, e2b, ab, fin_area, per_side, apex_pts, apex_hz, ape
                     el[i, k] = apex_pts[a, k]
                     el[i, 3 + k] = 0.0
                 el[i, 6] = apex_hz[a]
-                el[i, 7] = apex_e2[0]
-                el[i, 8] = apex_e2[1]
+                el[i, 7] = 0.0
+                el[i, 8] = apex_e2[0]
+                el[i, 9] = apex_e2[1]
                 for k in range(6):
-                    el[i, 9 + k] = apex_ab[k]
-                el[i, 15] = zeta[b, Ef + a] * apex_area[a]
-                el[i, 16] = surface[b, Ef + a]
+                    el[i, 10 + k] = apex_ab[k]
+                el[i, 16] = zeta[b, Ef + a] * apex_area[a]
+                el[i, 17] = surface[b, Ef + a]
                 is_fin[i] = False
                 i += 1
     return start, el, is_fin
@@ -332,7 +427,7 @@ def _rotation(a, theta, R):
 def fin_kinematics(q, dq, shoulder, joint, base_axis, fin_axis, frame, pts, size, P, V, N, Hz):
     """Fin elements of both sides for joint angles q (H, S, 4) and joint increments dq (H, S, 4):
     positions P and displacements V (H, S, 2, E, 3), fin normals N (H, S, 2, 3), vertical
-    half-extents Hz (H, S, 2, E). Chain: shoulder + Rb (joint + Rf frame local); the right side is
+    half-extents Hz (H, S, 2, E, 2) of each element across its span and across its chord. Chain: shoulder + Rb (joint + Rf frame local); the right side is
     the mirror image (y -> -y) of the left chain at its own angles. Displacement: the chain's
     derivative, Kb Rb (joint + Rf frame x) dqb + Rb Kf Rf frame x dqf."""
     H, S = q.shape[0], q.shape[1]
@@ -383,4 +478,56 @@ def fin_kinematics(q, dq, shoulder, joint, base_axis, fin_axis, frame, pts, size
                             v *= mirror
                         P[h, s, side, e, i] = p
                         V[h, s, side, e, i] = v
-                    Hz[h, s, side, e] = 0.5 * (span_z * size[e, 0] + chord_z * size[e, 1])
+                    Hz[h, s, side, e, 0] = 0.5 * span_z * size[e, 0]
+                    Hz[h, s, side, e, 1] = 0.5 * chord_z * size[e, 1]
+
+
+@njit(parallel=True, cache=True)
+def disturbance(xy, depth, segment, cell, out):
+    """out (H, S, E) = 1 where an element is in ground stirred in an earlier joint segment, else 0.
+    xy (H, S, E, 2) world positions, depth (H, S, E) below the surface, segment (S,) the joint
+    segment of each sub-step; each rollout's path is rasterised on square cells of side `cell`,
+    each cell keeping the first segment in which an element was in the sand there."""
+    H, S, E = depth.shape
+    never = np.iinfo(np.int64).max
+    for h in prange(H):
+        i_lo, i_hi, j_lo, j_hi = np.inf, -np.inf, np.inf, -np.inf
+        for s in range(S):
+            for e in range(E):
+                i = math.floor(xy[h, s, e, 0] / cell)
+                j = math.floor(xy[h, s, e, 1] / cell)
+                i_lo, i_hi, j_lo, j_hi = min(i_lo, i), max(i_hi, i), min(j_lo, j), max(j_hi, j)
+        ni, nj = int(i_hi - i_lo) + 1, int(j_hi - j_lo) + 1
+        first = np.full((ni, nj), never, dtype=np.int64)
+        for s in range(S):
+            for e in range(E):
+                if depth[h, s, e] > 0.0:
+                    i = int(math.floor(xy[h, s, e, 0] / cell) - i_lo)
+                    j = int(math.floor(xy[h, s, e, 1] / cell) - j_lo)
+                    first[i, j] = min(first[i, j], segment[s])
+        for s in range(S):
+            for e in range(E):
+                i = int(math.floor(xy[h, s, e, 0] / cell) - i_lo)
+                j = int(math.floor(xy[h, s, e, 1] / cell) - j_lo)
+                out[h, s, e] = 1.0 if first[i, j] < segment[s] else 0.0
+
+
+@njit(parallel=True, cache=True)
+def world_points(pose, mid, apex, out):
+    """World (x, y) of every element along the body path into out (H, S, Ef + na, 2): fin elements
+    mid (H * S, Ef, 3) then the apex points (na, 3), in the body frame at the pose halfway through
+    each sub-step (pose (H, S + 1, 3): x, y, yaw after each sub-step)."""
+    H, S = pose.shape[0], pose.shape[1] - 1
+    Ef, na = mid.shape[1], apex.shape[0]
+    for h in prange(H):
+        for s in range(S):
+            x = 0.5 * (pose[h, s, 0] + pose[h, s + 1, 0])
+            y = 0.5 * (pose[h, s, 1] + pose[h, s + 1, 1])
+            yaw = 0.5 * (pose[h, s, 2] + pose[h, s + 1, 2])
+            c, sn = math.cos(yaw), math.sin(yaw)
+            b = h * S + s
+            for e in range(Ef + na):
+                px = mid[b, e, 0] if e < Ef else apex[e - Ef, 0]
+                py = mid[b, e, 1] if e < Ef else apex[e - Ef, 1]
+                out[h, s, e, 0] = x + c * px - sn * py
+                out[h, s, e, 1] = y + sn * px + c * py

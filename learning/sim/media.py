@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit, prange
 
 from learning.sim.rft import GENERIC, POPPY_LP, normalised
 
@@ -75,35 +76,38 @@ class Fields:
     surface: np.ndarray  # (H, n, n) cm
 
     def sample(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Bilinear values at points xy (H, ..., 2): (zeta multiplier, surface height)."""
-        H, n = self.zeta.shape[0], self.zeta.shape[1]
+        """Bilinear values at points xy (H, ..., 2): (zeta multiplier, surface height); points off the
+        arena take the value at its edge."""
+        H = self.zeta.shape[0]
         shape = xy.shape[:-1]
-        pts = xy.reshape(H, -1, 2)
-        g = (pts - self.origin_cm) / self.cell_cm
-        g = np.clip(g, 0.0, n - 1.000001)
-        i0 = np.floor(g).astype(np.int64)
-        f = g - i0
-        out = []
-        for grid in (self.zeta, self.surface):
-            flat = grid.reshape(H, -1)
+        pts = np.ascontiguousarray(xy, dtype=float).reshape(H, -1, 2)
+        z, s = np.empty(pts.shape[:2]), np.empty(pts.shape[:2])
+        _bilinear(self.zeta, self.surface, self.origin_cm, self.cell_cm, pts, z, s)
+        return z.reshape(shape), s.reshape(shape)
 
-            def at(ix, iy):
-                return np.take_along_axis(flat, ix * n + iy, axis=1)
 
-            x0, y0 = i0[..., 0], i0[..., 1]
-            v = (at(x0, y0) * (1 - f[..., 0]) * (1 - f[..., 1]) + at(x0 + 1, y0) * f[..., 0] * (1 - f[..., 1])
-                 + at(x0, y0 + 1) * (1 - f[..., 0]) * f[..., 1] + at(x0 + 1, y0 + 1) * f[..., 0] * f[..., 1])
-            out.append(v.reshape(shape))
-        return out[0], out[1]
+@njit(parallel=True, cache=True)
+def _bilinear(zeta, surface, origin, cell, pts, z_out, s_out):
+    H, n = zeta.shape[0], zeta.shape[1]
+    for h in prange(H):
+        for p in range(pts.shape[1]):
+            gx = min(max((pts[h, p, 0] - origin) / cell, 0.0), n - 1.000001)
+            gy = min(max((pts[h, p, 1] - origin) / cell, 0.0), n - 1.000001)
+            i, j = int(gx), int(gy)
+            fx, fy = gx - i, gy - j
+            w00, w10, w01, w11 = (1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy
+            z_out[h, p] = (zeta[h, i, j] * w00 + zeta[h, i + 1, j] * w10 + zeta[h, i, j + 1] * w01
+                           + zeta[h, i + 1, j + 1] * w11)
+            s_out[h, p] = (surface[h, i, j] * w00 + surface[h, i + 1, j] * w10 + surface[h, i, j + 1] * w01
+                           + surface[h, i + 1, j + 1] * w11)
 
 
 def smooth_noise(rng: np.random.Generator, H: int, n: int, cell_cm: float, corr_cm: float) -> np.ndarray:
     """Unit-variance Gaussian random fields (H, n, n) with a Gaussian correlation of length corr_cm."""
     white = rng.standard_normal((H, n, n))
-    k = np.fft.fftfreq(n, d=cell_cm)
-    kx, ky = np.meshgrid(k, k, indexing="ij")
+    kx, ky = np.meshgrid(np.fft.fftfreq(n, d=cell_cm), np.fft.rfftfreq(n, d=cell_cm), indexing="ij")
     spectrum = np.exp(-((np.pi * corr_cm) ** 2) * (kx**2 + ky**2) / 2.0)
-    field = np.real(np.fft.ifft2(np.fft.fft2(white) * spectrum[None], axes=(1, 2)))
+    field = np.fft.irfft2(np.fft.rfft2(white) * spectrum[None], s=(n, n))
     std = field.std(axis=(1, 2), keepdims=True)
     return (field - field.mean(axis=(1, 2), keepdims=True)) / np.maximum(std, 1e-12)
 

@@ -15,6 +15,9 @@ from numba import njit
 # A00, A10, B11, B01, B-11, C11, C01, C-11, D10  (Li et al. 2013, Table S2)
 GENERIC = np.array([0.206, 0.169, 0.212, 0.358, 0.055, -0.124, 0.253, 0.007, 0.088])
 POPPY_LP = np.array([0.051, 0.047, 0.053, 0.083, 0.020, -0.026, 0.057, 0.000, 0.025])  # N/cm^3
+# the element law may reorder sums and use reciprocals, never assume away NaN or infinity
+FAST = {"contract", "arcp", "reassoc", "nsz"}
+
 POPPY_CP = np.array([0.094, 0.092, 0.092, 0.151, 0.035, -0.039, 0.086, 0.018, 0.046])  # N/cm^3
 
 
@@ -71,22 +74,23 @@ F23_TABLE = np.array([f23_exact(x) for x in _GRID])
 F1_TABLE = np.array([f1_exact(x) for x in _GRID])
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def _lookup(table, x):
+    """(value, slope) of the piecewise-linear table at x in [0, 1] (clamped)."""
     x = min(max(x, 0.0), 1.0) * TABLE_N
     i = min(int(x), TABLE_N - 1)
     f = x - i
-    return table[i] * (1.0 - f) + table[i + 1] * f
+    return table[i] * (1.0 - f) + table[i + 1] * f, (table[i + 1] - table[i]) * TABLE_N
 
 
 @njit(cache=True)
 def f23(x):
-    return _lookup(F23_TABLE, x)
+    return _lookup(F23_TABLE, x)[0]
 
 
 @njit(cache=True)
 def f1(x):
-    return _lookup(F1_TABLE, x)
+    return _lookup(F1_TABLE, x)[0]
 
 
 def plate_angles(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -115,55 +119,98 @@ def tilt_terms(coef: np.ndarray, c2b: np.ndarray, s2b: np.ndarray) -> np.ndarray
                      (C11 + Cm11) * c2b + C01, (Cm11 - C11) * s2b, D10 * s2b], axis=-1)
 
 
-@njit(cache=True)
-def element_force(dx, dy, dz, e2x, e2y, a0, a1, a2, a3, a4, a5, alpha1, k, eps, out):
+@njit(cache=True, fastmath=FAST)
+def element_force(dx, dy, dz, e2x, e2y, a0, a1, a2, a3, a4, a5, alpha1, k, eps, out, jac, want_jac):
     """Force on one plate element displaced by (dx, dy, dz), into out (3,), z up:
         F = k reg [f23(|v23|) (-alpha_x e2 + alpha_z z) - f1(|v1|) alpha_1 sgn(v1) e1],
     k = zeta |z| area, reg = |d| / sqrt(|d|^2 + eps^2); e2 the horizontal projection of the normal
-    flipped along the motion, e1 = e2 x z, v = d / |d| split into v1 (along e1) and v23 (Treers 2021)."""
+    flipped along the motion, e1 = e2 x z, v = d / |d| split into v1 (along e1) and v23 (Treers 2021).
+    With want_jac, jac (3, 2) receives dF / d(dx, dy), the exact derivative of this law (the
+    tables' slopes included). A horizontal plate (e2 = 0) has e2 along the motion."""
+    for i in range(3):
+        out[i] = 0.0
+        if want_jac:
+            jac[i, 0] = 0.0
+            jac[i, 1] = 0.0
     dn2 = dx * dx + dy * dy + dz * dz
     if dn2 <= 0.0 or k <= 0.0:
-        out[0] = 0.0
-        out[1] = 0.0
-        out[2] = 0.0
         return
     dn = math.sqrt(dn2)
     vx, vy, vz = dx / dn, dy / dn, dz / dn
-    if e2x == 0.0 and e2y == 0.0:  # horizontal plate: e2 follows the horizontal motion
-        vxy = math.sqrt(vx * vx + vy * vy)
-        if vxy > 0.0:
-            e2x, e2y = vx / vxy, vy / vxy
-        else:
-            e2x = 1.0
+    q2 = dn2 + eps * eps
+    kk = k * dn / math.sqrt(q2)
+    kr = k * eps * eps / (q2 * math.sqrt(q2))  # d kk / d |d|
+    if e2x == 0.0 and e2y == 0.0:
+        # horizontal plate (a2 = a4 = a5 = 0): v23 = 1, cos g e2 = v_h, sin g = -vz
+        f = _lookup(F23_TABLE, 1.0)[0]
+        g0, g1, g2 = -a3 * vx, -a3 * vy, a0 - a1 * vz
+        out[0] = kk * f * g0
+        out[1] = kk * f * g1
+        out[2] = kk * f * g2
+        if want_jac:
+            for j in range(2):
+                vj = vx if j == 0 else vy
+                dvx = ((1.0 if j == 0 else 0.0) - vx * vj) / dn
+                dvy = ((1.0 if j == 1 else 0.0) - vy * vj) / dn
+                dvz = -vz * vj / dn
+                dkk = kr * vj
+                jac[0, j] = f * (dkk * g0 - kk * a3 * dvx)
+                jac[1, j] = f * (dkk * g1 - kk * a3 * dvy)
+                jac[2, j] = f * (dkk * g2 - kk * a1 * dvz)
+        return
     vh = vx * e2x + vy * e2y
     s = 1.0
     if vh < 0.0:
         s = -1.0
         vh = -vh
-        e2x, e2y = -e2x, -e2y
-    v1 = vx * e2y - vy * e2x
+    v1 = vx * e2y - vy * e2x  # along e1 of the unflipped e2 (the lateral term does not depend on s)
     v23 = math.sqrt(vh * vh + vz * vz)
     cg, sg = 1.0, 0.0
     if v23 > 0.0:
         cg, sg = vh / v23, -vz / v23
     az = a0 + a1 * sg + a2 * s * cg
     ax = a3 * cg + s * (a4 * sg + a5)
-    kk = k * dn / math.sqrt(dn2 + eps * eps)
-    k23 = kk * f23(v23)
-    k1 = kk * f1(abs(v1)) * alpha1
-    if v1 < 0.0:
-        k1 = -k1
-    out[0] = -k23 * ax * e2x - k1 * e2y
-    out[1] = -k23 * ax * e2y + k1 * e2x
+    f23v, f23d = _lookup(F23_TABLE, v23)
+    f1v, f1d = _lookup(F1_TABLE, abs(v1))
+    sgn = -1.0 if v1 < 0.0 else 1.0
+    k23 = kk * f23v
+    k1 = kk * f1v * alpha1 * sgn
+    ex, ey = s * e2x, s * e2y
+    out[0] = -k23 * ax * ex - k1 * e2y
+    out[1] = -k23 * ax * ey + k1 * e2x
     out[2] = k23 * az
+    if not want_jac:
+        return
+    for j in range(2):
+        vj = vx if j == 0 else vy
+        e2j = e2x if j == 0 else e2y
+        e1j = e2y if j == 0 else -e2x
+        dvh = (s * e2j - vh * vj) / dn
+        dvz = -vz * vj / dn
+        dv1 = (e1j - v1 * vj) / dn
+        dkk = kr * vj
+        dcg, dsg, dv23 = 0.0, 0.0, 0.0
+        if v23 > 0.0:
+            dv23 = (vh * dvh + vz * dvz) / v23
+            dcg = (dvh - cg * dv23) / v23
+            dsg = (-dvz - sg * dv23) / v23
+        daz = a1 * dsg + a2 * s * dcg
+        dax = a3 * dcg + s * a4 * dsg
+        dk23 = dkk * f23v + kk * f23d * dv23
+        dk1 = alpha1 * (dkk * f1v * sgn + kk * f1d * dv1)
+        t = dk23 * ax + k23 * dax
+        jac[0, j] = -ex * t - e2y * dk1
+        jac[1, j] = -ey * t + e2x * dk1
+        jac[2, j] = dk23 * az + k23 * daz
 
 
 @njit(cache=True)
 def _plate_forces(d, e2, ab, alpha1, k, eps, out):
     f = np.empty(3)
+    jac = np.empty((3, 2))
     for i in range(d.shape[0]):
         element_force(d[i, 0], d[i, 1], d[i, 2], e2[i, 0], e2[i, 1], ab[i, 0], ab[i, 1], ab[i, 2], ab[i, 3],
-                      ab[i, 4], ab[i, 5], alpha1, k[i], eps, f)
+                      ab[i, 4], ab[i, 5], alpha1, k[i], eps, f, jac, False)
         out[i, 0] = f[0]
         out[i, 1] = f[1]
         out[i, 2] = f[2]
