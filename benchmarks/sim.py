@@ -102,7 +102,8 @@ def run(quick: bool = False) -> dict:
             f"{headline:.0f} rollouts/s at {default['mean error vs reference']:.2%} mean error "
             f"({'met' if ok else 'not met'}). Errors are |reward - reference| over the mean |reference reward| of "
             f"{len(ref)} random gaits. "
-          f"Peak memory of a 200-rollout batch: {peak:.0f} MB ({base:.0f} MB of it is the interpreter, numpy and numba).\n")
+          f"Peak memory of a 200-rollout batch: {peak:.0f} MB ({base:.0f} MB of it is the interpreter, numpy "
+          "and numba).\n")
     data = {"speed": speed, "tradeoff": trade, "learned_gaits": learned, "peak_mb": peak, "baseline_mb": base}
     save("sim", data)
     return {"markdown": md, **data}

@@ -369,7 +369,8 @@ def test_elements_span_the_extent_of_their_second_moments():
 
     assert equivalent_extent(box(0, 0, 2, 1)) == pytest.approx((2.0, 1.0))  # a rectangle: its sides
     # a right triangle with legs 2 and 1: var x = 2^2 / 18
-    assert equivalent_extent(Polygon([(0, 0), (2, 0), (0, 1)])) == pytest.approx((np.sqrt(12 * 4 / 18), np.sqrt(12 / 18)))
+    triangle = Polygon([(0, 0), (2, 0), (0, 1)])
+    assert equivalent_extent(triangle) == pytest.approx((np.sqrt(12 * 4 / 18), np.sqrt(12 / 18)))
     frame = box(0, 0, 4, 4).difference(box(1, 1, 3, 3))  # a hole counts negative: var x = (4^4 - 2^4) / 12 / 12
     assert equivalent_extent(frame)[0] == pytest.approx(np.sqrt(12 * (256 - 16) / 144))
     two = MultiPolygon([box(0, 0, 1, 1), box(3, 0, 4, 1)])  # two parts: var x = 1/12 + 1.5^2
@@ -380,3 +381,11 @@ def test_elements_span_the_extent_of_their_second_moments():
     strip = (fin.bounds[2] - fin.bounds[0]) / 6
     assert np.median(sizes[:, 0]) == pytest.approx(strip)  # the inner elements are full-width rectangles
     assert np.all(sizes[:, 0] <= np.sqrt(3) * strip + 1e-9)  # the widest spread of any area within a strip
+
+
+def test_single_precision_elements_give_the_same_rewards():
+    pol = PeriodicPolicy(neutral=M.neutral_rad, limits=M.limits_rad)
+    q = np.concatenate([gait(np.pi), pol.trajectories(np.random.default_rng(3).standard_normal((4, 4, 10)) * 0.2)])
+    double, single = sim(q), sim(q, dtype="float32")
+    assert np.all(single.converged)
+    assert np.abs(single.reward - double.reward).max() < 1e-5 * np.abs(double.reward).mean()

@@ -44,8 +44,8 @@ def immersed_depth(d, w1, w2):
     of max(0, d + u1 + u2) for independent uniform u1 on [-w1, w1] and u2 on [-w2, w2]."""
     if w1 < w2:
         w1, w2 = w2, w1
-    if w2 <= 1e-3 * w1:  # one side dominates: the uniform spread is within 1e-6 relative of the exact one
-        return smooth_positive(d, w1 + w2)
+    if w2 <= 1e-3 * w1:  # one side dominates: the uniform spread over w1 is within 1e-6 relative of the exact one
+        return smooth_positive(d, w1)
     if d >= w1 + w2:
         return d, 1.0
     if d <= -w1 - w2:
@@ -427,8 +427,9 @@ def _rotation(a, theta, R):
 def fin_kinematics(q, dq, shoulder, joint, base_axis, fin_axis, frame, pts, size, P, V, N, Hz):
     """Fin elements of both sides for joint angles q (H, S, 4) and joint increments dq (H, S, 4):
     positions P and displacements V (H, S, 2, E, 3), fin normals N (H, S, 2, 3), vertical
-    half-extents Hz (H, S, 2, E, 2) of each element across its span and across its chord. Chain: shoulder + Rb (joint + Rf frame local); the right side is
-    the mirror image (y -> -y) of the left chain at its own angles. Displacement: the chain's
+    half-extents Hz (H, S, 2, E, 2) of each element across its span and across its chord.
+    Chain: shoulder + Rb (joint + Rf frame local); the right side is the mirror image (y -> -y) of
+    the left chain at its own angles. Displacement: the chain's
     derivative, Kb Rb (joint + Rf frame x) dqb + Rb Kf Rf frame x dqf."""
     H, S = q.shape[0], q.shape[1]
     E = pts.shape[0]
