@@ -185,6 +185,12 @@ def learn(home: Path, run_ids: list[str], workers: int = 1, scheduler: str | Non
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, wait
 
+        with Ledger(home) as ledger:
+            envs = {ledger.run(rid)["env"] for rid in run_ids}
+        if any(e.startswith("sim:") for e in envs):
+            from learning.sim.crawler import compile_kernels
+
+            compile_kernels()  # once here, not once per worker on a first run
         threads = max(1, (os.cpu_count() or 1) // workers)  # workers times threads stays within the cores
         with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
                                  initializer=_limit_threads, initargs=(threads,)) as pool:

@@ -325,3 +325,15 @@ class Crawler:
         x = np.concatenate([np.zeros((H, 1)), np.cumsum(wx, axis=1)], axis=1)
         y = np.concatenate([np.zeros((H, 1)), np.cumsum(wy, axis=1)], axis=1)
         return np.stack([x, y, yaw], axis=-1)
+
+
+def compile_kernels() -> None:
+    """Compile every simulator kernel once (or load it from numba's on-disk cache), so that worker
+    processes started afterwards load the compiled code instead of each compiling its own."""
+    from learning.sim.media import medium
+    from learning.sim.morphology import default_morphology
+
+    m = default_morphology()
+    q = np.tile(np.asarray(m.neutral_rad, dtype=float), (1, 2, 1))
+    for name in ("poppy", "desert"):  # desert: heterogeneous and disturbed ground, every kernel
+        Crawler(m, medium(name)).simulate(q, np.random.default_rng(0))

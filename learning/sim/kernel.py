@@ -347,7 +347,7 @@ def fin_forces(start, el, sys_f, model, is_fin, u, out):
             out[b, 2] += force[2]
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def assemble(mid, delta, hz, e2b, ab, fin_area, per_side, apex_pts, apex_hz, apex_e2, apex_ab, apex_area,
              zeta, surface, margin):
     """The element rows of every system (fins, then apex), keeping only elements whose lowest point
@@ -483,7 +483,7 @@ def fin_kinematics(q, dq, shoulder, joint, base_axis, fin_axis, frame, pts, size
                     Hz[h, s, side, e, 1] = 0.5 * chord_z * size[e, 1]
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def disturbance(xy, depth, segment, cell, out):
     """out (H, S, E) = 1 where an element is in ground stirred in an earlier joint segment, else 0.
     xy (H, S, E, 2) world positions, depth (H, S, E) below the surface, segment (S,) the joint
@@ -513,7 +513,7 @@ def disturbance(xy, depth, segment, cell, out):
                 out[h, s, e] = 1.0 if first[i, j] < segment[s] else 0.0
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def world_points(pose, mid, apex, out):
     """World (x, y) of every element along the body path into out (H, S, Ef + na, 2): fin elements
     mid (H * S, Ef, 3) then the apex points (na, 3), in the body frame at the pose halfway through

@@ -86,7 +86,7 @@ class Fields:
         return z.reshape(shape), s.reshape(shape)
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def _bilinear(zeta, surface, origin, cell, pts, z_out, s_out):
     H, n = zeta.shape[0], zeta.shape[1]
     for h in prange(H):
