@@ -318,8 +318,10 @@ def test_the_system_jacobian_is_the_derivative_of_the_force_balance():
     r, J, rp, rm, Jd = np.empty(4), np.empty((4, 4)), np.empty(4), np.empty(4), np.empty((4, 4))
     force, fjac = np.empty(3), np.empty((3, 2))
     checked = 0
-    for b in rng.choice(len(u), 40, replace=False):
+    for n, b in enumerate(rng.choice(len(u), 40, replace=False)):
         x = u[b] + rng.normal(size=4) * 0.1 * scale[b]  # near the solution, off it
+        if n % 4 == 0:  # at rest, where the apex's force has a cone point: the central secant
+            x[:3] = 0.0
         system_residual(b, x, r, J, True, start, el, sys_f, belly, model, force, fjac)
         for j in range(4):
             h = np.zeros(4)
@@ -333,15 +335,16 @@ def test_the_system_jacobian_is_the_derivative_of_the_force_balance():
 
 
 def test_every_sub_step_is_solved_to_tolerance():
+    # 100 random gaits: some sub-steps start at rest, where the apex's force has a cone point
     for cfg in ({}, {"substeps": 4, "fin_grid": (8, 8)}):
-        _, u, norm = _captured_systems(cfg)
+        _, u, norm = _captured_systems(cfg, H=100 if not cfg else 4)
         assert np.all(norm <= SimConfig().tol) and np.all(np.isfinite(u))
     # on desert ground, where the fins can lift the body, every pass over the path (each sub-step
-    # started from its predecessor or from the last pass) solves all but a rare few
+    # started from its predecessor or from the last pass)
     passes = _captured_systems(med="desert", H=60, every=True)
     assert len(passes) >= 2
     for _, u, norm in passes:
-        assert np.mean(norm <= SimConfig().tol) > 0.998 and np.all(np.isfinite(u))
+        assert np.all(norm <= SimConfig().tol) and np.all(np.isfinite(u))
 
 
 def test_ground_fields_are_sampled_bilinearly_and_held_at_the_edge():

@@ -58,6 +58,25 @@ def immersed_depth(d, w1, w2):
     return (a - b - c + e) / n, (da - db - dc + de) / n
 
 
+@njit(cache=True)
+def _secant_at_rest(el, i, alpha1, k, eps, fjac):
+    """d F / d(dx, dy) of element i at rest, where the regularised law has a cone point (F grows as
+    |d| / eps in every direction, differently per direction): the central secant over a step far
+    below eps, into fjac (3, 2), so that Newton sees the stiffness a body starting at rest feels."""
+    h = max(1e-6 * eps, 1e-12)
+    fp = np.empty(3)
+    fm = np.empty(3)
+    unused = np.empty((3, 2))
+    for j in range(2):
+        sx, sy = (h, 0.0) if j == 0 else (0.0, h)
+        element_force(sx, sy, 0.0, el[i, 8], el[i, 9], el[i, 10], el[i, 11], el[i, 12], el[i, 13], el[i, 14],
+                      el[i, 15], alpha1, k, eps, fp, unused, False)
+        element_force(-sx, -sy, 0.0, el[i, 8], el[i, 9], el[i, 10], el[i, 11], el[i, 12], el[i, 13], el[i, 14],
+                      el[i, 15], alpha1, k, eps, fm, unused, False)
+        for r in range(3):
+            fjac[r, j] = (fp[r] - fm[r]) / (2.0 * h)
+
+
 @njit(cache=True, fastmath=FAST)
 def system_residual(b, u, out, J, want_jac, start, el, sys_f, belly, model, force, fjac, soften=1.0):
     """Residual of system b at u (4,) into out (4,) and, with want_jac, its Jacobian d out / d u
@@ -85,6 +104,8 @@ def system_residual(b, u, out, J, want_jac, start, el, sys_f, belly, model, forc
         k = el[i, 16] * depth
         element_force(dx, dy, el[i, 5], el[i, 8], el[i, 9], el[i, 10], el[i, 11], el[i, 12], el[i, 13],
                       el[i, 14], el[i, 15], model[3], k, eps, force, fjac, want_jac)
+        if want_jac and dx == 0.0 and dy == 0.0 and el[i, 5] == 0.0:
+            _secant_at_rest(el, i, model[3], k, eps, fjac)
         out[0] += force[0]
         out[1] += force[1]
         out[2] += rx * force[1] - ry * force[0]
