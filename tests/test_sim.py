@@ -269,7 +269,8 @@ def test_immersed_depth_is_the_mean_of_the_ramp_over_the_element():
 
 
 def test_the_element_jacobian_is_the_derivative_of_the_element_law():
-    from learning.sim.rft import element_force, tilt_terms, plate_angles, normalised, POPPY_LP
+    from learning.sim.kernel import element_force
+    from learning.sim.rft import POPPY_LP, normalised, plate_angles, tilt_terms
 
     coef, _ = normalised(POPPY_LP)
     rng = np.random.default_rng(11)
@@ -288,6 +289,16 @@ def test_the_element_jacobian_is_the_derivative_of_the_element_law():
             element_force(*(d + h), *args, fp, dummy, False)
             element_force(*(d - h), *args, fm, dummy, False)
             assert jac[:, j] == pytest.approx((fp - fm) / 2e-7, rel=1e-3, abs=1e-6)
+        # at rest, the cone point of the regularised law: the central secant over a tiny step
+        element_force(0.0, 0.0, 0.0, *args, f, jac, True)
+        assert np.all(f == 0.0)
+        for j in range(2):
+            h = np.zeros(3)
+            h[j] = 1e-9
+            element_force(*h, *args, fp, dummy, False)
+            element_force(*(-h), *args, fm, dummy, False)
+            assert jac[:, j] == pytest.approx((fp - fm) / 2e-9, rel=1e-4, abs=1e-9)
+            assert np.abs(jac[:, j]).max() > 0.0
 
 
 def _captured_systems(cfg=None, med="poppy", H=4, every=False):

@@ -1,8 +1,10 @@
 """The compiled inner loop of the simulator: element forces, per-sub-step force balance and its
 Newton solve, in parallel over rollouts (numba).
 
-The element law is `rft.element_force` (the law behind `rft.plate_force`, with its exact
-derivative); elements arrive sorted by system with CSR offsets. Unknowns per system:
+The element law is `element_force` (behind `rft.plate_force`), with its exact derivative; all
+compiled code of the simulator that calls other compiled code lives in this one file, so numba's
+on-disk cache, which watches only the file a function is defined in, is never stale. Elements
+arrive sorted by system with CSR offsets. Unknowns per system:
 u = (dx, dy, dyaw, h); residual: net (Fx, Fy, Mz / length, Fz - weight) / weight, and its exact
 Jacobian, so each Newton step costs one pass over the elements. An element's immersion is the mean
 depth over its area (`immersed_depth`), so it enters the sand smoothly and a coarse raster of the
@@ -15,9 +17,164 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from learning.sim.rft import FAST, element_force
+# the element law may reorder sums and use reciprocals, never assume away NaN or infinity
+FAST = {"contract", "arcp", "reassoc", "nsz"}
 
 
+# the element law ----------------------------------------------------------------------------------
+@njit(cache=True)
+def f23_exact(x):
+    """Scaling of the in-plane force with |v23| (Treers et al. 2021): 0 at 0, 1 at 1."""
+    x = min(max(x, 0.0), 1.0)
+    return 1.9939 * (math.atanh(1.6115 * x - 0.9737) + math.atanh(0.9737)) / 5.8108
+
+
+@njit(cache=True)
+def f1_exact(x):
+    """Scaling of the edgewise drag with |v1| (Treers et al. 2021): 0 at 0, 1 at 1."""
+    x = min(max(x, 0.0), 1.0)
+    return 0.4409 * (math.tanh(3.6226 * x - 1.6091) + math.tanh(1.6091)) / 0.8323
+
+
+TABLE_N = 1024  # f23 and f1 tabulated on [0, 1]; linear interpolation is within 1e-4 of the fits
+_GRID = np.linspace(0.0, 1.0, TABLE_N + 1)
+F23_TABLE = np.array([f23_exact(x) for x in _GRID])
+F1_TABLE = np.array([f1_exact(x) for x in _GRID])
+
+
+@njit(cache=True, fastmath=FAST)
+def _lookup(table, x):
+    """(value, slope) of the piecewise-linear table at x in [0, 1] (clamped)."""
+    x = min(max(x, 0.0), 1.0) * TABLE_N
+    i = min(int(x), TABLE_N - 1)
+    f = x - i
+    return table[i] * (1.0 - f) + table[i + 1] * f, (table[i + 1] - table[i]) * TABLE_N
+
+
+@njit(cache=True, fastmath=FAST)
+def element_force(dx, dy, dz, e2x, e2y, a0, a1, a2, a3, a4, a5, alpha1, k, eps, out, jac, want_jac):
+    """Force on one plate element displaced by (dx, dy, dz), into out (3,), z up:
+        F = k reg [f23(|v23|) (-alpha_x e2 + alpha_z z) - f1(|v1|) alpha_1 sgn(v1) e1],
+    k = zeta |z| area, reg = |d| / sqrt(|d|^2 + eps^2); e2 the horizontal projection of the normal
+    flipped along the motion, e1 = e2 x z, v = d / |d| split into v1 (along e1) and v23 (Treers 2021).
+    With want_jac, jac (3, 2) receives dF / d(dx, dy), the exact derivative of this law (the
+    tables' slopes included). A horizontal plate (e2 = 0) has e2 along the motion.
+
+    At rest (d = 0) the law has a cone point: F grows as |d| / eps in every direction, differently
+    per direction, and has no derivative. There jac is the central secant over a step far below
+    eps, the stiffness a body starting from rest feels."""
+    _element_law(dx, dy, dz, e2x, e2y, a0, a1, a2, a3, a4, a5, alpha1, k, eps, out, jac, want_jac)
+    if want_jac and dx == 0.0 and dy == 0.0 and dz == 0.0 and k > 0.0:
+        _secant_at_rest(e2x, e2y, a0, a1, a2, a3, a4, a5, alpha1, k, eps, jac)
+
+
+@njit(cache=True)
+def _secant_at_rest(e2x, e2y, a0, a1, a2, a3, a4, a5, alpha1, k, eps, jac):
+    """The central secant of the element law at d = 0 over a step far below eps, into jac (3, 2)."""
+    h = max(1e-6 * eps, 1e-12)
+    fp, fm, unused = np.empty(3), np.empty(3), np.empty((3, 2))
+    for j in range(2):
+        sx, sy = (h, 0.0) if j == 0 else (0.0, h)
+        _element_law(sx, sy, 0.0, e2x, e2y, a0, a1, a2, a3, a4, a5, alpha1, k, eps, fp, unused, False)
+        _element_law(-sx, -sy, 0.0, e2x, e2y, a0, a1, a2, a3, a4, a5, alpha1, k, eps, fm, unused, False)
+        for r in range(3):
+            jac[r, j] = (fp[r] - fm[r]) / (2.0 * h)
+
+
+@njit(cache=True, fastmath=FAST)
+def _element_law(dx, dy, dz, e2x, e2y, a0, a1, a2, a3, a4, a5, alpha1, k, eps, out, jac, want_jac):
+    """element_force away from rest, where the law is differentiable."""
+    for i in range(3):
+        out[i] = 0.0
+        if want_jac:
+            jac[i, 0] = 0.0
+            jac[i, 1] = 0.0
+    dn2 = dx * dx + dy * dy + dz * dz
+    if dn2 <= 0.0 or k <= 0.0:
+        return
+    dn = math.sqrt(dn2)
+    vx, vy, vz = dx / dn, dy / dn, dz / dn
+    q2 = dn2 + eps * eps
+    kk = k * dn / math.sqrt(q2)
+    kr = k * eps * eps / (q2 * math.sqrt(q2))  # d kk / d |d|
+    if e2x == 0.0 and e2y == 0.0:
+        # horizontal plate (a2 = a4 = a5 = 0): v23 = 1, cos g e2 = v_h, sin g = -vz
+        f = _lookup(F23_TABLE, 1.0)[0]
+        g0, g1, g2 = -a3 * vx, -a3 * vy, a0 - a1 * vz
+        out[0] = kk * f * g0
+        out[1] = kk * f * g1
+        out[2] = kk * f * g2
+        if want_jac:
+            for j in range(2):
+                vj = vx if j == 0 else vy
+                dvx = ((1.0 if j == 0 else 0.0) - vx * vj) / dn
+                dvy = ((1.0 if j == 1 else 0.0) - vy * vj) / dn
+                dvz = -vz * vj / dn
+                dkk = kr * vj
+                jac[0, j] = f * (dkk * g0 - kk * a3 * dvx)
+                jac[1, j] = f * (dkk * g1 - kk * a3 * dvy)
+                jac[2, j] = f * (dkk * g2 - kk * a1 * dvz)
+        return
+    vh = vx * e2x + vy * e2y
+    s = 1.0
+    if vh < 0.0:
+        s = -1.0
+        vh = -vh
+    v1 = vx * e2y - vy * e2x  # along e1 of the unflipped e2 (the lateral term does not depend on s)
+    v23 = math.sqrt(vh * vh + vz * vz)
+    cg, sg = 1.0, 0.0
+    if v23 > 0.0:
+        cg, sg = vh / v23, -vz / v23
+    az = a0 + a1 * sg + a2 * s * cg
+    ax = a3 * cg + s * (a4 * sg + a5)
+    f23v, f23d = _lookup(F23_TABLE, v23)
+    f1v, f1d = _lookup(F1_TABLE, abs(v1))
+    sgn = -1.0 if v1 < 0.0 else 1.0
+    k23 = kk * f23v
+    k1 = kk * f1v * alpha1 * sgn
+    ex, ey = s * e2x, s * e2y
+    out[0] = -k23 * ax * ex - k1 * e2y
+    out[1] = -k23 * ax * ey + k1 * e2x
+    out[2] = k23 * az
+    if not want_jac:
+        return
+    for j in range(2):
+        vj = vx if j == 0 else vy
+        e2j = e2x if j == 0 else e2y
+        e1j = e2y if j == 0 else -e2x
+        dvh = (s * e2j - vh * vj) / dn
+        dvz = -vz * vj / dn
+        dv1 = (e1j - v1 * vj) / dn
+        dkk = kr * vj
+        dcg, dsg, dv23 = 0.0, 0.0, 0.0
+        if v23 > 0.0:
+            dv23 = (vh * dvh + vz * dvz) / v23
+            dcg = (dvh - cg * dv23) / v23
+            dsg = (-dvz - sg * dv23) / v23
+        daz = a1 * dsg + a2 * s * dcg
+        dax = a3 * dcg + s * a4 * dsg
+        dk23 = dkk * f23v + kk * f23d * dv23
+        dk1 = alpha1 * (dkk * f1v * sgn + kk * f1d * dv1)
+        t = dk23 * ax + k23 * dax
+        jac[0, j] = -ex * t - e2y * dk1
+        jac[1, j] = -ey * t + e2x * dk1
+        jac[2, j] = dk23 * az + k23 * daz
+
+
+@njit(cache=True)
+def plate_forces(d, e2, ab, alpha1, k, eps, out):
+    """Forces (N, 3) into out of N plate elements displaced by d (N, 3) (rft.plate_force)."""
+    f = np.empty(3)
+    jac = np.empty((3, 2))
+    for i in range(d.shape[0]):
+        element_force(d[i, 0], d[i, 1], d[i, 2], e2[i, 0], e2[i, 1], ab[i, 0], ab[i, 1], ab[i, 2], ab[i, 3],
+                      ab[i, 4], ab[i, 5], alpha1, k[i], eps, f, jac, False)
+        out[i, 0] = f[0]
+        out[i, 1] = f[1]
+        out[i, 2] = f[2]
+
+
+# the per-sub-step force balance -------------------------------------------------------------------
 @njit(cache=True)
 def smooth_positive(d, w):
     """(mean of max(0, x) for x uniform on [d - w, d + w], its derivative in d): max(0, d) with its
@@ -58,25 +215,6 @@ def immersed_depth(d, w1, w2):
     return (a - b - c + e) / n, (da - db - dc + de) / n
 
 
-@njit(cache=True)
-def _secant_at_rest(el, i, alpha1, k, eps, fjac):
-    """d F / d(dx, dy) of element i at rest, where the regularised law has a cone point (F grows as
-    |d| / eps in every direction, differently per direction): the central secant over a step far
-    below eps, into fjac (3, 2), so that Newton sees the stiffness a body starting at rest feels."""
-    h = max(1e-6 * eps, 1e-12)
-    fp = np.empty(3)
-    fm = np.empty(3)
-    unused = np.empty((3, 2))
-    for j in range(2):
-        sx, sy = (h, 0.0) if j == 0 else (0.0, h)
-        element_force(sx, sy, 0.0, el[i, 8], el[i, 9], el[i, 10], el[i, 11], el[i, 12], el[i, 13], el[i, 14],
-                      el[i, 15], alpha1, k, eps, fp, unused, False)
-        element_force(-sx, -sy, 0.0, el[i, 8], el[i, 9], el[i, 10], el[i, 11], el[i, 12], el[i, 13], el[i, 14],
-                      el[i, 15], alpha1, k, eps, fm, unused, False)
-        for r in range(3):
-            fjac[r, j] = (fp[r] - fm[r]) / (2.0 * h)
-
-
 @njit(cache=True, fastmath=FAST)
 def system_residual(b, u, out, J, want_jac, start, el, sys_f, belly, model, force, fjac, soften=1.0):
     """Residual of system b at u (4,) into out (4,) and, with want_jac, its Jacobian d out / d u
@@ -104,8 +242,6 @@ def system_residual(b, u, out, J, want_jac, start, el, sys_f, belly, model, forc
         k = el[i, 16] * depth
         element_force(dx, dy, el[i, 5], el[i, 8], el[i, 9], el[i, 10], el[i, 11], el[i, 12], el[i, 13],
                       el[i, 14], el[i, 15], model[3], k, eps, force, fjac, want_jac)
-        if want_jac and dx == 0.0 and dy == 0.0 and el[i, 5] == 0.0:
-            _secant_at_rest(el, i, model[3], k, eps, fjac)
         out[0] += force[0]
         out[1] += force[1]
         out[2] += rx * force[1] - ry * force[0]
