@@ -15,6 +15,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from chelonia.design import CrawlerDesign
 from chelonia.designs import load_design
 from chelonia.errors import UserError
 from chelonia.ledger import Ledger
@@ -91,6 +92,14 @@ def _alive(pid: int | None) -> bool:
         return True
 
 
+def _environment(name: str, design: CrawlerDesign, options: dict[str, Any]):
+    """The environment `name` for a design's morphology; bad options are the user's error."""
+    try:
+        return make(name, design.morphology(), **options)
+    except ValueError as e:
+        raise UserError(f"--env {name}: {e}") from None
+
+
 def check_env(env: str) -> None:
     if env not in ENVIRONMENTS:
         raise UserError(f"--env {env}: must be one of {', '.join(ENVIRONMENTS)}")
@@ -139,10 +148,7 @@ def execute_run(home: str | Path, run_id: str, env_options: dict[str, Any] | Non
         if row["env"] == "hardware":
             options.setdefault("profile", design.servo.profile)
             options.setdefault("log_dir", str(Path(home) / "hardware" / run_id))
-        try:
-            env = make(row["env"], design.morphology(), **options)
-        except ValueError as e:
-            raise UserError(f"--env {row['env']}: {e}") from None
+        env = _environment(row["env"], design, options)
         cfg = dict(row["config"])
         spec = RunSpec(row["algo"], cfg, row["iterations"], row["rollouts"], row["seed"])
         runner = Runner(spec, env, LedgerLog(ledger, run_id), policy_for(env), on_iteration)
@@ -244,20 +250,16 @@ def evaluate(ledger: Ledger, run_id: str, env_name: str, repeats: int = 1,
     its = ledger.iterations(run_id)
     if not its:
         raise UserError(f"run {run_id} has no finished iteration to evaluate")
-    design = load_design(ledger, row["tag"])
-    try:
-        env = make(env_name, design.morphology(), **(env_options or {}))
-    except ValueError as e:
-        raise UserError(f"--env {env_name}: {e}") from None
+    env = _environment(env_name, load_design(ledger, row["tag"]), env_options or {})
     eval_id = f"{run_id}@{env_name.split(':')[-1]}-{hashlib.sha256(f'{run_id}{env_name}{time.time_ns()}'.encode()).hexdigest()[:6]}"
     ledger.add_evaluation(eval_id, run_id, env_name, repeats)
     policy = policy_for(env)
     thetas = np.array([it["mean_theta"] for it in its])
     seed = int(hashlib.sha256(f"{run_id}|{env_name}".encode()).hexdigest()[:15], 16)
     rng = np.random.default_rng(seed)
+    q = policy.trajectories(thetas)
     results = []
     for r in range(repeats):
-        q = policy.trajectories(thetas)
         out = env.rollout(q, np.random.default_rng(rng.integers(2**63)))
         for k in range(len(thetas)):
             info = out.info[k] if out.info else {}
