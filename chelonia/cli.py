@@ -56,9 +56,25 @@ def id_column(header: str, ids: list[str]) -> Column:
     return Column(header, no_wrap=True, overflow="fold", min_width=max([len(header), *map(len, ids)]))
 
 
+class WholeWordTable(Table):
+    """A table that wraps text between words: each column but the last (free text, which may fold) is at
+    least as wide as its longest word, where the terminal is wide enough for that."""
+
+    def __rich_console__(self, console, options):
+        before = [c.min_width for c in self.columns]
+        for c in self.columns[:-1]:
+            words = [w for cell in (c.header, *c.cells) if isinstance(cell, str) for w in cell.split()]
+            c.min_width = max([c.min_width or 0, *map(len, words)])
+        if self.__rich_measure__(console, options).minimum > options.max_width:
+            for c, w in zip(self.columns, before):
+                c.min_width = w
+        yield from super().__rich_console__(console, options)
+
+
 def compact_table(*columns: Column | str) -> Table:
-    """A table for narrow terminals and pipes: light borders; text that does not fit wraps, never cut."""
-    t = Table(box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True)
+    """A table for narrow terminals and pipes: light borders; text that does not fit wraps between
+    words, never cut."""
+    t = WholeWordTable(box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True)
     for c in columns:
         if isinstance(c, str):
             t.add_column(c, overflow="fold")
@@ -213,8 +229,10 @@ def design_params(markdown: bool = typer.Option(False, "--markdown", help="as a 
     elif markdown:
         sys.stdout.write(parameters_markdown())
     else:
-        t = Table("parameter", "unit", "default", "range", "help")
-        for r in parameter_rows():
+        rows = parameter_rows()
+        t = WholeWordTable(id_column("parameter", [r["parameter"] for r in rows]), "unit", "default", "range", "help",
+                           box=box.SIMPLE_HEAD)
+        for r in rows:
             t.add_row(r["parameter"], r["unit"], str(r["default"]), r["range"], r["help"])
         console.print(t)
 
@@ -444,7 +462,7 @@ def runs_cmd(tag: Optional[str] = typer.Argument(None), json_out: bool = JSON) -
         return
     # the id already names the algorithm, environment and seed (`chelonia runs --json` has each field)
     t = compact_table(id_column("run", [r["id"] for r in rows]), id_column("design", [r["tag"] for r in rows]),
-                      "status", "iterations", "best mean cm", "options")
+                      "status", "done", "best mean cm", "options")
     for r in rows:
         t.add_row(r["id"], r["tag"], r["status"], f"{r['iterations_done']}/{r['iterations']}",
                   f"{r['best_mean_reward']:.2f}" if r["best_mean_reward"] is not None else "-",

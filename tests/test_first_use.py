@@ -24,6 +24,8 @@ def test_run_ids_are_whole_on_80_columns_and_in_pipes_and_any_unique_prefix_work
     for rid in ids:
         assert rid in learned.stdout and rid in learned.stderr and rid in listing
     assert max(len(line) for line in listing.splitlines()) <= 80
+    words = listing.split()
+    assert "finished" in words and "defaults" in words and "done" in words, listing  # no word broken in two
     prefix = ids[0][:-3]
     ev = json.loads(run_cli("eval", prefix, "--env", "sim:desert", "--json", home=home, check=True).stdout)
     assert ev["run"] == ids[0]
@@ -113,3 +115,11 @@ def test_the_ledger_keeps_a_designs_first_label_parent_and_creation_time(tmp_pat
         assert (row.label, row.parent, row.created, row.folder) == ("first", None, created, "/y")
         assert ledger.artifacts("abcdef123456") == {"BUILD.md": "0"}
         assert ledger.set_lineage("abcdef123456", label="third").label == "third"
+
+
+def test_parameter_names_are_whole_on_80_columns(home):
+    listing = run_cli("design", "params", home=home, check=True, env={"COLUMNS": "80"}).stdout
+    names = [r["parameter"] for r in json.loads(run_cli("design", "params", "--json", home=home, check=True).stdout)]
+    words = set(listing.split())
+    assert [n for n in names if n not in words] == []
+    assert max(len(line) for line in listing.splitlines()) <= 80
