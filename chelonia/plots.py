@@ -13,6 +13,7 @@ matplotlib.use("Agg", force=True)
 
 import matplotlib.pyplot as plt  # noqa: E402 (the backend is chosen first)
 import numpy as np  # noqa: E402
+from matplotlib.ticker import LogFormatter  # noqa: E402
 from scipy import stats  # noqa: E402
 
 from chelonia.comparison import Comparison, Group, name_of  # noqa: E402
@@ -72,6 +73,21 @@ def text_as_written():
     """A context in which every text of the figures made (titles, legends, tick labels) is drawn as
     written: matplotlib's mathtext would read a user's label with `$...$` as TeX, or fail on one `$`."""
     return matplotlib.rc_context({"text.parse_math": False})
+
+
+class PlainLogFormatter(LogFormatter):
+    """Log-axis tick labels as plain numbers (10000, 0.001): matplotlib's default writes them as TeX
+    (`$\\mathdefault{10^{4}}$`), which shows as raw text where figures are drawn without mathtext."""
+
+    def __call__(self, x, pos=None) -> str:
+        return f"{x:g}" if super().__call__(x, pos) else ""
+
+
+def log_scale(ax) -> None:
+    """A logarithmic y axis whose ticks, major and minor, read as plain numbers."""
+    ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(PlainLogFormatter())
+    ax.yaxis.set_minor_formatter(PlainLogFormatter())
 
 
 def png_bytes(fig) -> bytes:

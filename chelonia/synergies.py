@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from chelonia.comparison import Comparison, Group
-from chelonia.plots import MARKERS, best_run, colours, plt, png_bytes
+from chelonia.plots import MARKERS, best_run, colours, log_scale, plt, png_bytes
 from learning.sim.morphology import JOINTS
 
 STYLES_BY_GROUP = ("-", "--")  # action group 0 solid, group 1 dashed
@@ -95,10 +95,11 @@ def plot_synergies(c: Comparison) -> bytes | None:
                           color=col[g.tag], lw=1.0, label=f"{c.label(g)}, group {m}, z{d + 1}" if first else None)
     top.colorbar(im, ax=list(heat), fraction=0.03)
     top.suptitle("GrouPS synergy weights W after the last iteration (joints x latent dimensions)", fontsize=9)
-    ax_t.set(yscale="log", xlabel="iteration", title="τ, noise precision (solid: group 0, dashed: group 1)")
-    ax_a.set(yscale="log", xlabel="iteration", title="α, relevance of each latent dimension (large = pruned)")
+    ax_t.set(xlabel="iteration", title="τ, noise precision (solid: group 0, dashed: group 1)")
+    ax_a.set(xlabel="iteration", title="α, relevance of each latent dimension (large = pruned)")
     ax_t.legend(fontsize=6)
     ax_a.legend(fontsize=6, ncol=2)
     for ax in (ax_t, ax_a):
+        log_scale(ax)
         ax.grid(alpha=0.3)
     return png_bytes(fig)

@@ -12,7 +12,7 @@ import pytest
 from rich.console import Console
 from scipy import stats
 
-from chelonia import plots
+from chelonia import plots, synergies
 from chelonia.comparison import Comparison, Group, RunData, resolve
 from chelonia.crawl import crawl_svg, limbs, simulate_crawl
 from chelonia.demo import run_demo
@@ -196,6 +196,28 @@ def test_synergies_from_the_posterior_or_an_explicit_form_and_none_otherwise():
     explicit = synergies_of({"W": W.tolist(), "tau": [1.0, 2.0], "alpha": [[1.0, 2.0, 3.0]] * 2})
     assert np.array_equal(explicit.W, W) and explicit.alpha.shape == (2, 3)
     assert synergies_of({"mean": {"shape": [4, 10], "data": [0.0] * 40}}) is None and synergies_of(None) is None
+
+
+def test_log_axis_ticks_of_the_synergy_plot_are_plain_numbers(monkeypatch):
+    """The report draws text without mathtext, so tick labels must not be TeX (`$\\mathdefault{10^{4}}$`)."""
+    W = np.arange(12.0).reshape(4, 3)
+    states = [{"W": W.tolist(), "tau": [1e4 * (k + 1), 30.0], "alpha": [[0.5, 2e3, 8e5]] * 2} for k in range(3)]
+    run = RunData({"id": "r0", "seed": 0, "status": "finished"}, [1.0, 2.0, 3.0], [np.zeros((4, 10))] * 3, states,
+                  np.full((3, 4), 0.1))
+    d = CrawlerDesign(label="fin $x$")
+    c = Comparison({d.tag: d}, [Group(d.tag, "sim:poppy", "groups", {}, 3, 20, None, [run])], [])
+    figs = []
+    monkeypatch.setattr(synergies, "png_bytes", lambda fig: figs.append(fig) or b"")
+    with plots.text_as_written():
+        synergies.plot_synergies(c)
+        figs[0].canvas.draw()
+    log_axes = [ax for ax in figs[0].axes if ax.get_yscale() == "log"]
+    assert len(log_axes) == 2
+    for ax in log_axes:
+        shown = [t.get_text() for minor in (False, True) for t in ax.get_yticklabels(minor=minor) if t.get_text()]
+        assert shown and all(float(t.replace("\u2212", "-")) > 0 for t in shown), shown
+    legend = [t.get_text() for t in log_axes[0].get_legend().get_texts()]
+    assert any(t.startswith("fin $x$") for t in legend), legend
 
 
 def test_a_render_png_in_the_design_folder_is_shown(demo):
