@@ -2,7 +2,8 @@
 
 A group is the sessions of one study cell: the same design, environment, algorithm and config, budget
 (iterations x rollouts) and simulator model version. Different groups are never averaged together;
-they are different curves. Evaluations count only when complete, once per run and environment (the
+they are different curves. Within a group, runs of the same seed are one experiment repeated: each seed
+counts once (its first finished run, or its first run when none finished), the others are named as left out. Evaluations count only when complete, once per run and environment (the
 latest complete one; its repeats are averaged per iteration).
 """
 from __future__ import annotations
@@ -46,6 +47,7 @@ class Group:
     rollouts: int
     sim_version: str | None
     runs: list[RunData] = field(default_factory=list)
+    repeats: list[str] = field(default_factory=list)  # ids of runs left out: their seed is counted already
 
     @property
     def per_iteration(self) -> int:
@@ -116,6 +118,18 @@ def group_key(run: dict[str, Any]) -> tuple:
     sim_version = config.pop("sim_version", None) or recorded_version(run)
     return (run["tag"], run["env"], run["algo"], json.dumps(config, sort_keys=True), run["iterations"],
             run["rollouts"], sim_version)
+
+
+def one_per_seed(runs: list[RunData]) -> tuple[list[RunData], list[RunData]]:
+    """(kept, left out): the first finished run of each seed (the first run of a seed none finished),
+    in the given order, and the other runs of a seed already kept."""
+    chosen: dict[int, RunData] = {}
+    for r in runs:
+        seed = r.row["seed"]
+        if seed not in chosen or (chosen[seed].row["status"] != "finished" and r.row["status"] == "finished"):
+            chosen[seed] = r
+    kept = [r for r in runs if chosen[r.row["seed"]] is r]
+    return kept, [r for r in runs if chosen[r.row["seed"]] is not r]
 
 
 def complete_evaluations(ledger: Ledger, run_id: str, iterations: int, version: str | None = None
@@ -193,6 +207,7 @@ def resolve(ledger: Ledger, targets: list[str]) -> Comparison:
     if not targets:
         raise UserError("compare: name at least one design tag or run id")
     tags, runs = _runs_of(ledger, targets)
+    runs.sort(key=lambda r: (r["created"], r["id"]))
     designs = {t: load_design(ledger, t) for t in tags}
     groups: dict[tuple, Group] = {}
     for run in runs:
@@ -206,6 +221,9 @@ def resolve(ledger: Ledger, targets: list[str]) -> Comparison:
             g = groups[key] = Group(run["tag"], run["env"], run["algo"], config, run["iterations"], run["rollouts"],
                                     key[-1])
         g.runs.append(data)
+    for g in groups.values():
+        g.runs, left_out = one_per_seed(g.runs)
+        g.repeats = [r.id for r in left_out]
     if not groups and len(designs) < 2:
         raise UserError(f"compare: nothing to compare: no run of {', '.join(tags)} has finished an iteration "
                         f"(start one with `chelonia learn {tags[0]}`)")
@@ -222,6 +240,10 @@ def resolve(ledger: Ledger, targets: list[str]) -> Comparison:
     if len(designs) > 1 and ordered and all(len(t) < 2 for t in designs_per_setting.values()):
         c.notes.append("no two designs share a configuration (environment, algorithm, config, budget): "
                        "their curves are shown side by side, not as a like-for-like comparison")
+    repeats = [rid for g in ordered for rid in g.repeats]
+    if repeats:
+        c.notes.append(f"{len(repeats)} run{'s' if len(repeats) > 1 else ''} left out: each repeats the seed of "
+                       f"a run in its group, the same experiment, which counts once ({', '.join(repeats)})")
     if not ordered:
         c.notes.append("no run has finished an iteration: the designs are compared by geometry only")
     return c

@@ -51,7 +51,7 @@ def group_rows(c: Comparison) -> list[dict[str, Any]]:
         m = g.matrix()
         row = {"design": g.tag, "name": name_of(c.designs[g.tag]), "env": g.env, "algo": g.algo,
                "config": g.config, "iterations": g.iterations, "rollouts": g.rollouts, "sim_version": g.sim_version,
-               "sessions": len(g.runs), "runs": [r.id for r in g.runs],
+               "sessions": len(g.runs), "runs": [r.id for r in g.runs], "repeats_left_out": g.repeats,
                "last_mean": _rounded(mean[0]), "last_ci95": _rounded(half[0]),
                "last_std": _rounded(g.last().std()) if len(g.last()) else None,
                "best": _rounded(np.nanmax(m)) if np.isfinite(m).any() else None}

@@ -4,10 +4,12 @@ import html
 import json
 import re
 
+import numpy as np
 import pytest
 
 import chelonia
-from chelonia.comparison import resolve
+from chelonia import outcomes
+from chelonia.comparison import RunData, one_per_seed, resolve
 from chelonia.errors import UserError
 from chelonia.ledger import Ledger
 from chelonia.loop import evaluate
@@ -125,3 +127,30 @@ def test_a_label_with_markup_math_and_table_pipes_is_shown_as_written(tmp_path):
     assert len(re.findall(r"(?<!\\)\|", row)) == 10  # the nine columns' borders, none from the label
     build = (home / "designs" / d.tag / "BUILD.md").read_text()
     assert f"Label: {escaped}\n" in build
+
+
+def test_a_repeated_seed_counts_once_and_the_repeat_is_named(tmp_path):
+    """Two runs of seed 0 are one experiment: the group has two sessions (seeds 0 and 1), not three, and
+    the ranking's interval is over those two; compare says which run it left out."""
+    home = tmp_path / "h"
+    d = chelonia.design(home=home)
+    first, again = (chelonia.learn(d, home=home, **TINY)[0] for _ in range(2))
+    other = chelonia.learn(d, seed=1, home=home, **TINY)[0]
+    shown = json.loads(run_cli("compare", d.tag, "--json", home=home, check=True).stdout)
+    (g,) = shown["groups"]
+    assert g["sessions"] == 2 and g["runs"] == [first["id"], other["id"]] and g["repeats_left_out"] == [again["id"]]
+    assert any(n.startswith("1 run left out") and again["id"] in n for n in shown["notes"])
+    with Ledger(home) as ledger:
+        c = resolve(ledger, [d.tag, again["id"]])
+    (cell,) = [r["cell"] for r in outcomes.ranking(c)["sim:poppy"]]
+    assert cell.n == 2 and cell.ci is not None
+    assert "1 run left out" in markdown(c)
+
+
+def test_of_a_repeated_seed_the_first_finished_run_is_kept():
+    def run(rid, seed, status):
+        return RunData({"id": rid, "seed": seed, "status": status}, [1.0], [[]], [{}], np.zeros((1, 4)))
+    runs = [run("a", 0, "interrupted"), run("b", 1, "finished"), run("c", 0, "finished"), run("d", 0, "finished"),
+            run("e", 2, "interrupted"), run("f", 2, "interrupted")]
+    kept, left_out = one_per_seed(runs)
+    assert [r.id for r in kept] == ["b", "c", "e"] and [r.id for r in left_out] == ["a", "d", "f"]
