@@ -399,10 +399,10 @@ def _check_consistency(d: CrawlerDesign) -> None:
                           f"for body.width_mm = {b.width_mm:g}")
     thick = d.stack.thickness_mm + d.servo.horn_plate_mm
     if thick > RIVET_GRIP_MM:
-        raise DesignError(f"stack.rigid_mm = {d.stack.rigid_mm:g}: laminate {d.stack.thickness_mm:.2f} mm + "
+        most = (RIVET_GRIP_MM - d.servo.horn_plate_mm - 2 * d.stack.adhesive_mm - d.stack.flexible_mm) / 2
+        raise DesignError(f"stack.rigid_mm = {d.stack.rigid_mm:g}: laminate {d.stack.thickness_mm:g} mm + "
                           f"horn flange {d.servo.horn_plate_mm:g} mm exceed the {RIVET_GRIP_MM:g} mm grip "
-                          f"of the rivets; must be <= "
-                          f"{(RIVET_GRIP_MM - d.servo.horn_plate_mm - 2 * d.stack.adhesive_mm - d.stack.flexible_mm) / 2:.2f} mm")
+                          f"of the rivets; must be <= {at_most(most)} mm")
     p = planview.plan(d)
     inner = p.plate.buffer(-planview.EDGE_MM)
     servo = planview.servo_of(d)
@@ -456,6 +456,12 @@ def _check_consistency(d: CrawlerDesign) -> None:
             hint = f"; must be >= {apex_gap / 2 + body.TIE_HOLE_MM + 2 * h.min_ligament_mm:.1f} mm"
         raise DesignError(f"{name} = {shown}: {where} would not be cut whole (it needs "
                           f"{h.min_ligament_mm:g} mm of material around it){hint}")
+
+
+def at_most(bound: float) -> str:
+    """An upper limit as text, rounded down (at a micrometre) so that the shown value is allowed and a
+    refused value never looks allowed: 1.675 for 1.675, never 1.68."""
+    return f"{math.floor(bound * 1e6 + 1e-6) / 1e6:.6f}".rstrip("0").rstrip(".")
 
 
 # the parameter that places each kind of hole, named when a hole would not be cut whole

@@ -95,3 +95,12 @@ def test_every_servo_profile_gives_a_design():
         d = CrawlerDesign().with_updates({"servo.profile": profile, "arm.length_mm": str(arm)})
         m = d.morphology()
         assert m.mass_kg > 0
+
+
+@pytest.mark.parametrize("rigid,flexible", [("1.68", "0.05"), ("1.6751", "0.05"), ("1.66", "0.1"), ("2.0", "0.0371")])
+def test_the_rivet_grip_limit_shown_is_allowed_and_below_the_refused_value(rigid, flexible):
+    with pytest.raises(DesignError, match=r"^stack\.rigid_mm = .*must be <= ") as e:
+        CrawlerDesign().with_updates({"stack.flexible_mm": flexible, "stack.rigid_mm": rigid})
+    shown = str(e.value).split("must be <= ")[1].split()[0]
+    assert float(shown) < float(rigid), str(e.value)
+    CrawlerDesign().with_updates({"stack.flexible_mm": flexible, "stack.rigid_mm": shown})  # the limit itself is allowed
