@@ -72,7 +72,8 @@ class Fin:
     shape: str = param("caretta", "-", "fin outline", choices=FIN_SHAPES)
     span_ratio: float = param(0.5, "-", "fin span / body width (all fins scale with the body)", lo=0.2, hi=1.2)
     family: tuple = param((), "-", "smooth-family parameters (shape = family): "
-                          + ", ".join(family.NAMES), max_len=len(family.BOX))
+                          + ", ".join(family.NAMES), max_len=len(family.BOX),
+                          items=tuple((b.lo, b.hi) for b in family.BOX))
     outline: tuple = param((), "-", "traced outline (shape = traced): x0, y0, x1, y1, ... in spans "
                            "from the root", max_len=4000)
     pitch_deg: float = param(0.0, "deg", "fin plate turned about its span axis on its mount (0: the plate "
@@ -296,8 +297,9 @@ class CrawlerDesign:
             except ValueError:
                 meta, default = {n: (m, d) for n, m, d in section_fields(SECTIONS[section])}[name]
                 kind = {int: "an integer", float: "a number"}.get(type(default), "")
-                raise DesignError(f"{key} = {text!r}: must be {kind + ' ' if kind else ''}{meta.range_text()} "
-                                  f"({meta.unit})") from None
+                unit = f" ({meta.unit})" if meta.unit != "-" else ""
+                raise DesignError(f"{key} = {text!r}: must be {kind + ' ' if kind else ''}{meta.range_text()}"
+                                  f"{unit}") from None
         return CrawlerDesign.from_spec(spec, label=self.label, parent=self.parent)
 
     def with_fin(self, name_or_path: str | Path, **import_options: Any) -> "CrawlerDesign":

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import types
 import typing
 from dataclasses import dataclass, field
@@ -26,8 +27,15 @@ class Param:
     gt: float | None = None  # exclusive lower bound
     choices: tuple[str, ...] | None = None
     max_len: int | None = None  # for tuple fields
+    items: tuple[tuple[float, float], ...] | None = None  # a tuple field of fixed length: [lo, hi] of each
+    listed: bool = False  # a tuple field (set by `param` from the default)
 
     def range_text(self) -> str:
+        if self.listed:
+            if self.items is not None:
+                each = ", ".join(f"[{lo:g}, {hi:g}]" for lo, hi in self.items)
+                return f"{len(self.items)} numbers separated by commas, each in its range ({each})"
+            return "numbers separated by commas" + (f" (at most {self.max_len})" if self.max_len else "")
         if self.choices is not None:
             return "one of " + ", ".join(self.choices)
         lo = f"> {self.gt:g}" if self.gt is not None else None
@@ -53,9 +61,7 @@ class Param:
 
 def param(default: Any, unit: str, help: str, **limits: Any) -> Any:
     """Declare a spec field: `width_mm: float = param(130.0, "mm", "body width", lo=80, hi=300)`."""
-    meta = Param(unit=unit, help=help, **limits)
-    if isinstance(default, tuple):
-        return field(default=default, metadata={"param": meta})
+    meta = Param(unit=unit, help=help, listed=isinstance(default, tuple), **limits)
     return field(default=default, metadata={"param": meta})
 
 
@@ -145,8 +151,9 @@ def parse_value(text: str, tp: Any) -> Any:
         return int(text)
     if base is float:
         return float(text)
-    if base is tuple:
-        if not text:
+    if base is tuple:  # "0.4,0.3", "0.4 0.3", "0.4, 0.3" or any of them in [ ]
+        inner = text[1:-1].strip() if text[:1] + text[-1:] == "[]" else text
+        if not inner:
             return ()
-        return tuple(float(v) for v in text.split(","))
+        return tuple(float(v) for v in re.split(r"\s*,\s*|\s+", inner))
     return text

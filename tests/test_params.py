@@ -5,6 +5,7 @@ import re
 import pytest
 
 from chelonia.design import SECTIONS, CrawlerDesign
+from chelonia.docs import parameter_rows
 from chelonia.errors import DesignError
 from chelonia.params import section_fields
 
@@ -81,3 +82,25 @@ def test_toml_errors_are_user_errors(tmp_path):
 def test_newer_schema_is_refused_with_the_version_needed():
     with pytest.raises(DesignError, match="schema 99"):
         CrawlerDesign.from_json({"schema": 99, "spec": {}})
+
+
+@pytest.mark.parametrize("text", ["0.4,0.3,0.5,0.2,0.1,0.5", "0.4 0.3 0.5 0.2 0.1 0.5", "0.4, 0.3, 0.5, 0.2, 0.1, 0.5",
+                                  "[0.4, 0.3, 0.5, 0.2, 0.1, 0.5]", " [0.4 0.3 0.5 0.2 0.1 0.5] "])
+def test_a_list_is_read_with_commas_or_spaces_and_optional_brackets(text):
+    d = CrawlerDesign().with_updates({"fin.shape": "family", "fin.family": text})
+    assert d.fin.family == (0.4, 0.3, 0.5, 0.2, 0.1, 0.5)
+
+
+@pytest.mark.parametrize("text", ["0.4;0.3;0.5;0.2;0.1;0.5", "0.4,,0.3,0.5,0.2,0.1", "(0.4, 0.3)", "wide"])
+def test_a_list_that_cannot_be_read_is_refused_with_its_form_and_count(text):
+    with pytest.raises(DesignError) as e:
+        CrawlerDesign().with_updates({"fin.shape": "family", "fin.family": text})
+    assert str(e.value) == (f"fin.family = {text!r}: must be 6 numbers separated by commas, each in its range "
+                            "([0.25, 0.65], [0.15, 0.65], [0, 1], [0, 1], [-0.3, 0.6], [0.3, 0.7])")
+
+
+def test_the_parameter_reference_gives_the_form_of_list_fields():
+    ranges = {r["parameter"]: r["range"] for r in parameter_rows()}
+    assert ranges["fin.family"].startswith("6 numbers separated by commas")
+    assert ranges["fin.outline"] == "numbers separated by commas (at most 4000)"
+    assert "any value" not in ranges.values()
