@@ -4,6 +4,7 @@ from __future__ import annotations
 import signal
 import sqlite3
 import sys
+import textwrap
 import threading
 from pathlib import Path
 from typing import Any, Optional
@@ -603,6 +604,11 @@ def eval_cmd(run: str, env: str = typer.Option(..., "--env", help="environment t
         t.add_row(str(row["k"]), f"{lab:.2f}" if lab is not None else "-",
                   f"{sum(vals) / len(vals):.2f}" if vals else "invalid")
     console.print(t)
+    for row in res["iterations"]:
+        if row["invalid_reasons"]:
+            why = "; ".join(dict.fromkeys(row["invalid_reasons"]))
+            console.print(textwrap.shorten(f"iteration {row['k']}: {len(row['invalid_reasons'])} invalid: {why}",
+                                           console.width, placeholder=" …"), highlight=False, soft_wrap=True)
 
 
 @policy_app.command("export")
@@ -795,7 +801,9 @@ def run(args: list[str]) -> int:
         return code if isinstance(code, int) else 0
     except ClickException as e:
         if type(e).__name__ != "NoArgsIsHelpError":  # that one has printed the help already
-            error_line(e.format_message())
+            from chelonia.option_errors import unreadable_value_line
+
+            error_line(unreadable_value_line(e, args) or e.format_message())
         return e.exit_code
     except UserError as e:
         error_line(e)

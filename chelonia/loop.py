@@ -346,14 +346,17 @@ def evaluate(ledger: Ledger, run_id: str, env_name: str, repeats: int = 1,
     rng = np.random.default_rng(evaluation_seed(row, env_name))
     q = policy.trajectories(thetas)
     per_k: dict[int, list[float | None]] = {it["k"]: [] for it in its}
+    reasons: dict[int, list[str]] = {it["k"]: [] for it in its}  # why each invalid trial is not a measurement
     status = "interrupted"
     try:
         for r in range(repeats):
             def record(h: int, reward: float | None, valid: bool, info: dict, r: int = r) -> None:
                 k = its[h]["k"]
-                ledger.add_eval_result(eval_id, k, r, reward, valid,
-                                       None if valid else str(info.get("reason", "invalid trial")), _plain(info))
+                reason = None if valid else str(info.get("reason", "invalid trial"))
+                ledger.add_eval_result(eval_id, k, r, reward, valid, reason, _plain(info))
                 per_k[k].append(reward)
+                if reason is not None:
+                    reasons[k].append(reason)
 
             rollout_each(env, q, np.random.default_rng(rng.integers(2**63)), record)
         status = "finished"
@@ -362,4 +365,5 @@ def evaluate(ledger: Ledger, run_id: str, env_name: str, repeats: int = 1,
         if built:
             _close(env)
     return {"eval": eval_id, "run": run_id, "env": env_name, "repeats": repeats,
-            "iterations": [{"k": it["k"], "lab_reward": it["mean_reward"], "rewards": per_k[it["k"]]} for it in its]}
+            "iterations": [{"k": it["k"], "lab_reward": it["mean_reward"], "rewards": per_k[it["k"]],
+                            "invalid_reasons": reasons[it["k"]]} for it in its]}

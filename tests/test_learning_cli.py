@@ -1,13 +1,16 @@
 """Learner options from the command line and TOML, kept with the run; policies exported and played."""
 import csv
 import json
+import shutil
 import sqlite3
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from chelonia import cli, loop
 from tests.conftest import run_cli
+from tests.inprocess import run_here
 
 FAST = ["--iterations", "2", "--rollouts", "6"]
 
@@ -127,3 +130,35 @@ def test_export_and_play_refuse_bad_input(learned, tmp_path):
         assert not led.evaluations(run) or all("play" in e["id"] for e in led.evaluations(run))
     proc = run_cli("policy", "export", run, "--iteration", "7", home=home)
     assert proc.returncode == 2 and "--iteration 7: run" in proc.stderr and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("args,line", [
+    (["learn", "TAG", "--iterations", "abc"], "--iterations = 'abc': must be an integer in [1, 10000]"),
+    (["learn", "TAG", "--rollouts=1e3"], "--rollouts = '1e3': must be an integer in [2, 10000]"),
+    (["learn", "TAG", "--sessions", "2.5"], "--sessions = '2.5': must be an integer in [1, 1000]"),
+    (["learn", "TAG", "--seed", "s"], f"--seed = 's': must be an integer in [0, {2**63 - 1}]"),
+    (["learn", "TAG", "--workers", "many"], "--workers = 'many': must be an integer in [1, 256]"),
+    (["fin", "list", "--body-width", "wide"], "--body-width = 'wide': must be a number in [80, 300] (mm)"),
+    (["policy", "export", "RUN", "--iteration", "x"], "--iteration = 'x': must be an integer"),
+])
+def test_an_option_value_that_is_not_a_number_is_one_line_with_its_range(args, line, tmp_path):
+    code, out, err = run_here(*args, home=tmp_path / "home")
+    assert (code, out, err) == (2, "", f"error: {line}\n")
+    assert not (tmp_path / "home").exists()
+
+
+def test_eval_says_why_a_trial_is_invalid_in_one_line_per_iteration(learned, tmp_path, monkeypatch):
+    home, _, run = learned
+    shutil.copytree(home, tmp_path / "home")
+    why = "simulator: no quasi-static balance in a sub-step " + "(the bed gave way under the fin) " * 8
+
+    def invalid_second(env, q, rng, record):
+        for h in range(len(q)):
+            record(h, None, False, {"reason": why}) if h == 1 else record(h, 1.0, True, {})
+
+    monkeypatch.setattr(loop, "rollout_each", invalid_second)
+    code, out, err = run_here("eval", run, "--env", "sim:desert", home=tmp_path / "home")
+    assert code == 0, err
+    lines = out.splitlines()
+    (said,) = [s for s in lines if s.startswith("iteration 1: 1 invalid: simulator: no quasi-static balance")]
+    assert len(said) <= cli.console.width and said.endswith(" …") and not any(s.startswith("iteration 0:") for s in lines)
