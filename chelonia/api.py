@@ -82,14 +82,16 @@ def learn(d: CrawlerDesign | str, env: str = "sim:poppy", algo: str = "groups", 
 def codesign(d: CrawlerDesign | str | None = None, env: str | list[str] = "sim:poppy", budget: int = 40,
              sessions: int = 3, iterations: int = 10, rollouts: int = 20, seed: int = 0, objective: str = "mean",
              vary: list[str] | None = None, algo: str = "groups", workers: int = 1, resume: str | None = None,
-             home: str | Path | None = None) -> dict[str, Any]:
+             home: str | Path | None = None, pareto: str | None = None, scheduler: str | None = None
+             ) -> dict[str, Any]:
     """Co-design fin and gait from design `d` (as `chelonia codesign`), or continue the study `resume`.
-    Returns the study: its settings, candidates (params, tag, score, stderr, reason, runs) and the best."""
+    Returns the study: its settings, candidates (params, tag, score, stderr, reason, runs, secondary)
+    and the best (and its Pareto front when `pareto` names secondary objectives, e.g. "mass,torque")."""
     root = writable_home(home)
     study_id = resume or fin_search.create_study(root, _tag(d), [env] if isinstance(env, str) else list(env),
-                                                     algo, objective, budget, sessions, iterations, rollouts,
-                                                     seed, list(vary or []))
-    st = fin_search.Study(root, study_id, workers)
+                                                 algo, objective, budget, sessions, iterations, rollouts,
+                                                 seed, list(vary or []), pareto)
+    st = fin_search.Study(root, study_id, workers, scheduler=scheduler)
     return study_json(st.row, st.continue_())
 
 

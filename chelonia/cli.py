@@ -463,13 +463,19 @@ def codesign_cmd(
     rollouts: int = typer.Option(20, "--rollouts", help="rollouts per iteration (plus one of the mean policy)"),
     sessions: int = typer.Option(3, "--sessions", help="sessions per candidate and medium, seeds seed .. seed+N-1"),
     seed: int = typer.Option(0, "--seed", help="seeds the optimiser and the sessions"),
-    vary: list[str] = typer.Option([], "--vary", help="also search a number field, e.g. fin.span_ratio=0.6:1.0"),
+    vary: list[str] = typer.Option([], "--vary", help="also search a number field, e.g. fin.span_ratio=0.6:1.0, "
+                                   "or narrow a count, e.g. fin.scallops=0:4"),
+    pareto: Optional[str] = typer.Option(None, "--pareto", help="secondary objectives of the Pareto front, some of "
+                                         "mass,laser,torque"),
     workers: int = typer.Option(1, "--workers", help="local worker processes"),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:port)"),
     resume: Optional[str] = typer.Option(None, "--resume", help="continue an interrupted study"),
     json_out: bool = JSON,
 ) -> None:
-    """Co-design fin and gait: propose fins of the smooth family, learn each one's gait, keep the best."""
+    """Co-design fin and gait: propose fins of the smooth family with their claws and scallops, learn each
+    one's gait, keep the best."""
     from chelonia import fin_search, studies
+    from chelonia.cluster import connect as connect_cluster
     from chelonia.loop import check_count
     from chelonia.output import interactive
     from chelonia.progress import run_progress
@@ -478,15 +484,17 @@ def codesign_cmd(
     check_count("--workers", workers)
     home = writable_home(STATE["home"])
     if resume:
-        if tag or env or vary:
-            raise UserError("--resume continues a study with its own settings; drop TAG, --env and --vary")
+        if tag or env or vary or pareto is not None:
+            raise UserError("--resume continues a study with its own settings; drop TAG, --env, --vary and --pareto")
         with Ledger(home) as led:
             study_id = studies.study(led, resume)["id"]
     elif not tag:
         raise UserError("codesign: name the design TAG to start from (see `chelonia design list`) or --resume STUDY")
-    else:
+    if scheduler:  # the cluster answers before a study is recorded; each candidate's runs connect again
+        connect_cluster(scheduler).close()
+    if not resume:
         study_id = fin_search.create_study(home, tag, env or ["sim:poppy"], algo, objective, budget, sessions,
-                                         iterations, rollouts, seed, vary)
+                                           iterations, rollouts, seed, vary, pareto)
     shown = interactive(json_out)
     if shown:
         err_console.print(f"study {study_id}", highlight=False)
@@ -497,7 +505,7 @@ def codesign_cmd(
                               + (f" infeasible: {c.reason}" if c.reason else ""), highlight=False, soft_wrap=True)
 
     st = fin_search.Study(home, study_id, workers, display=lambda ids: run_progress(home, ids, json_out, "codesign"),
-                        on_candidate=announce)
+                          on_candidate=announce, scheduler=scheduler)
     try:
         cands = st.continue_()
     except KeyboardInterrupt as e:
@@ -512,20 +520,36 @@ def codesign_cmd(
 
 @app.command("studies")
 def studies_cmd(study: Optional[str] = typer.Argument(None, help="a study: its candidates"),
-                out: Optional[Path] = typer.Option(None, "--out", help="with STUDY: write study.md, study.json and "
-                                                   "the plots scores.png and best_fins.png into this folder"),
+                out: Optional[Path] = typer.Option(None, "--out", help="with STUDY: learn fins A-D and the winner "
+                                                   "on fresh seeds (once), then write the report into this folder"),
+                workers: int = typer.Option(1, "--workers", help="with --out: local worker processes"),
                 json_out: bool = JSON) -> None:
     """Co-design studies in the ledger, or one study's candidates."""
     from chelonia import studies
-    from chelonia.study_report import markdown, study_json, write_study
+    from chelonia.loop import check_count
+    from chelonia.progress import run_progress
+    from chelonia.study_report import markdown, study_json, write_report
 
-    if out is not None and not study:
-        raise UserError("--out: name the STUDY to write")
+    check_count("--workers", workers)
+    if out is not None:
+        if not study:
+            raise UserError("--out: name the STUDY to write")
+        home = writable_home(STATE["home"])
+        with Ledger(home) as led:
+            study_id = studies.study(led, study)["id"]
+        report = write_report(home, study_id, out, workers,
+                              display=lambda ids: run_progress(home, ids, json_out, "report"))
+        if json_out:
+            print_json(report)
+        else:
+            with Ledger(home) as led:
+                row, cands = studies.study(led, study_id), studies.candidates(led, study_id)
+            console.print(markdown(row, cands, report["baseline"], report["fresh"]), highlight=False, markup=False)
+            console.print(f"report: {out}", highlight=False)
+        return
     with read_ledger() as led:
         rows = [studies.study(led, study)] if study else studies.studies(led)
         cands = {r["id"]: studies.candidates(led, r["id"]) for r in rows}
-        if out is not None:
-            write_study(led, rows[0], cands[rows[0]["id"]], out)
     shown = [study_json(r, cands[r["id"]]) for r in rows]
     if study:
         if json_out:

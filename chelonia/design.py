@@ -26,7 +26,8 @@ from chelonia.arm import WALL_FOLD_DEG
 from chelonia.errors import DesignError
 from chelonia.params import param, parse_value, section_fields, validate_section
 from fins import family, mount
-from fins.outline import FinOutline
+from fins.library import FAMILY_CLAWS, MAX_SCALLOPS, family_fin, library_fin, outline_from_polygon
+from fins.outline import FinOutline, traced_polygon
 from hardware.links import link_pattern
 from chelonia import body
 from chelonia.body import body_plans, missing_features, part_bounds, sheet_sizes
@@ -77,9 +78,17 @@ class Fin:
                            "from the root", max_len=4000)
     pitch_deg: float = param(0.0, "deg", "fin plate turned about its span axis on its mount (0: the plate "
                              "holds the fin joint's axis; + turns the leading edge forward)", lo=-60, hi=60)
+    claws: int = param(0, "-", "claws on the leading edge (shape = family): the first n of the loggerhead's",
+                       lo=0, hi=len(FAMILY_CLAWS))
+    scallops: int = param(0, "-", "scallops along the trailing edge (shape = family), the loggerhead's depth "
+                          "over its scalloped stretch", lo=0, hi=MAX_SCALLOPS)
 
     def __post_init__(self) -> None:
         validate_section(self, "fin")
+        for name in ("claws", "scallops"):
+            if getattr(self, name) and self.shape != "family":
+                raise DesignError(f"fin.{name} = {getattr(self, name)}: only allowed with fin.shape = family "
+                                  f"(the library's fins carry their own)")
         object.__setattr__(self, "family", tuple(float(v) for v in self.family))
         object.__setattr__(self, "outline", tuple(float(v) for v in self.outline))
         if self.shape == "family":
@@ -184,6 +193,8 @@ SECTIONS: dict[str, type] = {
     "body": Body, "arm": Arm, "fin": Fin, "stack": StackSpec, "hinge": HingeSpec,
     "cut": CutSpec, "servo": ServoSpec, "payload": Payload,
 }
+# fields added after designs were tagged: left out of the canonical form and the files at their defaults
+LATER_FIELDS = (("fin", "claws"), ("fin", "scallops"))
 
 
 def _round(v: Any) -> Any:
@@ -218,9 +229,18 @@ class CrawlerDesign:
         """The parameters, section by section (no label, no parent)."""
         return {name: {k: v for k, v in dataclasses.asdict(getattr(self, name)).items()} for name in SECTIONS}
 
+    def lasting_spec(self) -> dict[str, dict[str, Any]]:
+        """The parameters rounded to 1e-6, without the fields added later while at their defaults: a
+        design that does not use them keeps its tag and its files read by earlier chelonia."""
+        spec = _round(self.spec_dict())
+        for section, name in LATER_FIELDS:
+            if spec[section][name] == getattr(SECTIONS[section](), name):
+                del spec[section][name]
+        return spec
+
     def canonical(self) -> str:
         """JSON, sorted keys, floats rounded to 1e-6: the same geometry gives the same text."""
-        return json.dumps(_round(self.spec_dict()), sort_keys=True, separators=(",", ":"))
+        return json.dumps(self.lasting_spec(), sort_keys=True, separators=(",", ":"))
 
     @property
     def tag(self) -> str:
@@ -235,7 +255,7 @@ class CrawlerDesign:
         return hashlib.sha256((text + str(SPEC_SCHEMA)).encode()).hexdigest()[:12]
 
     def to_json(self) -> dict[str, Any]:
-        return {"schema": SPEC_SCHEMA, "spec": _round(self.spec_dict()), "label": self.label,
+        return {"schema": SPEC_SCHEMA, "spec": self.lasting_spec(), "label": self.label,
                 "parent": self.parent}
 
     @classmethod
@@ -334,11 +354,8 @@ class CrawlerDesign:
         return self.fin.span_ratio * self.body.width_mm
 
     def fin_outline(self) -> FinOutline:
-        from fins.library import family_fin, library_fin, outline_from_polygon
-        from fins.outline import traced_polygon
-
         if self.fin.shape == "family":
-            return family_fin(self.fin.family, self.fin_span_mm)
+            return family_fin(self.fin.family, self.fin_span_mm, claws=self.fin.claws, scallops=self.fin.scallops)
         if self.fin.shape == "traced":
             return outline_from_polygon("traced", traced_polygon(self.fin.outline, self.fin_span_mm))
         return library_fin(self.fin.shape, self.fin_span_mm)

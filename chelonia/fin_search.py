@@ -2,7 +2,10 @@
 
 The outer loop is Optuna's TPE sampler (a maintained library; TPE handles a mixed box of a dozen
 numbers with a few tens of trials, where CMA-ES needs more trials than a 40-candidate budget gives
-it, and it treats infeasible trials as failures without a penalty value). Each candidate is a real
+it, it takes the claws and scallops as integer dimensions as they are, and it treats infeasible
+trials as failures without a penalty value). The search is over the score alone; the secondary
+objectives are recorded with each candidate and their Pareto front drawn from the recorded ones
+(chelonia.secondaries says why). Each candidate is a real
 design: rendered, checked and tagged by `new_design`, parented on the best candidate before it
 (the start design for the first); a design that cannot be made or fails a check is recorded with
 the message and costs no learning. Its runs are ordinary ledger runs, sessions x environments, with
@@ -26,7 +29,7 @@ from typing import Any, Callable
 
 import numpy as np
 import optuna
-from optuna.distributions import FloatDistribution
+from optuna.distributions import BaseDistribution, FloatDistribution, IntDistribution
 from optuna.trial import TrialState
 
 from chelonia import studies
@@ -36,6 +39,7 @@ from chelonia.errors import UserError
 from chelonia.ledger import Ledger
 from chelonia.loop import check_count, create_runs, learn, model_version, status_of, summary, validate_runs
 from chelonia.params import section_fields
+from chelonia.secondaries import measure, parse_pareto
 from chelonia.studies import Candidate
 from fins import family
 
@@ -49,40 +53,59 @@ class Dimension:
     key: str  # fin.family.<name> or a design field section.name
     lo: float
     hi: float
+    integer: bool = False  # a count (fin.claws, fin.scallops): the integers lo..hi
+
+
+# the discrete choices every study searches, with their fields' whole range (a --vary narrows one)
+DISCRETE = ("fin.claws", "fin.scallops")
 
 
 def family_dimensions() -> list[Dimension]:
     return [Dimension(key, b.lo, b.hi) for key, b in zip(FAMILY_KEYS, family.BOX)]
 
 
+def field_meta(key: str):
+    section, _, name = key.partition(".")
+    return {n: meta for n, meta, _ in section_fields(SECTIONS[section])}[name]
+
+
+def discrete_dimensions() -> list[Dimension]:
+    return [Dimension(key, field_meta(key).lo, field_meta(key).hi, integer=True) for key in DISCRETE]
+
+
 def parse_vary(item: str) -> Dimension:
-    """`fin.span_ratio=0.6:1.0` as a dimension of the search; UserError naming what is wrong."""
+    """`fin.span_ratio=0.6:1.0` (or a count, `fin.scallops=0:4`) as a dimension of the search; UserError
+    naming what is wrong."""
     key, eq, rng = item.partition("=")
     key = key.strip()
     section, _, name = key.partition(".")
     fields = {n: (meta, default) for n, meta, default in section_fields(SECTIONS[section])} if section in SECTIONS else {}
-    floats = sorted(n for n, (_, default) in fields.items() if isinstance(default, float))
+    numbers = sorted(n for n, (_, default) in fields.items()
+                     if isinstance(default, (int, float)) and not isinstance(default, bool))
     if not eq or section not in SECTIONS:
         raise UserError(f"--vary {item!r}: expected section.name=LO:HI with a number field of the design, "
                         f"e.g. fin.span_ratio=0.6:1.0")
-    if name not in floats:
-        raise UserError(f"--vary {key}: not a number field of the design; {section} has {', '.join(floats)}")
-    meta = fields[name][0]
+    if name not in numbers:
+        raise UserError(f"--vary {key}: not a number field of the design; {section} has {', '.join(numbers)}")
+    meta, default = fields[name]
+    integer = isinstance(default, int)
     lo_text, colon, hi_text = rng.partition(":")
     try:
-        lo, hi = float(lo_text), float(hi_text)
+        lo, hi = (int(lo_text), int(hi_text)) if integer else (float(lo_text), float(hi_text))
     except ValueError:
         lo = hi = math.nan
     if not colon or not (math.isfinite(lo) and math.isfinite(hi)) or not lo < hi:
-        raise UserError(f"--vary {key}={rng}: expected LO:HI, two numbers with LO < HI, {meta.range_text()}")
+        kind = "two integers" if integer else "two numbers"
+        raise UserError(f"--vary {key}={rng}: expected LO:HI, {kind} with LO < HI, {meta.range_text()}")
     if not (meta.admits(lo) and meta.admits(hi)):
         unit = f" {meta.unit}" if meta.unit not in ("", "-") else ""
         raise UserError(f"--vary {key}={rng}: the range must lie {meta.range_text()}{unit}")
-    return Dimension(key, lo, hi)
+    return Dimension(key, lo, hi, integer)
 
 
-def distributions(dims: list[Dimension]) -> dict[str, FloatDistribution]:
-    return {d.key: FloatDistribution(d.lo, d.hi) for d in dims}
+def distributions(dims: list[Dimension]) -> dict[str, BaseDistribution]:
+    return {d.key: IntDistribution(int(d.lo), int(d.hi)) if d.integer else FloatDistribution(d.lo, d.hi)
+            for d in dims}
 
 
 def candidate_design(start: CrawlerDesign, params: dict[str, float], parent: str, label: str) -> CrawlerDesign:
@@ -106,7 +129,8 @@ def score_of(per_env: dict[str, list[float]], objective: str) -> tuple[float, fl
 
 # the study's settings ------------------------------------------------------------------------------
 def study_spec(ledger: Ledger, tag: str, envs: list[str], algo: str, objective: str, budget: int, sessions: int,
-               iterations: int, rollouts: int, seed: int, vary: list[str]) -> dict[str, Any]:
+               iterations: int, rollouts: int, seed: int, vary: list[str], pareto: str | None = None
+               ) -> dict[str, Any]:
     """The settings of a new study, every one checked (UserError before anything is written)."""
     lo, hi = BUDGET
     if isinstance(budget, bool) or not isinstance(budget, int) or not lo <= budget <= hi:
@@ -125,10 +149,13 @@ def study_spec(ledger: Ledger, tag: str, envs: list[str], algo: str, objective: 
     keys = [d.key for d in dims]
     if len(set(keys)) != len(keys) or any(k.startswith("fin.family") for k in keys):
         raise UserError(f"--vary {', '.join(keys)}: each field once; fin.family is searched already")
+    narrowed = {d.key: d for d in dims if d.key in DISCRETE}
+    discrete = [narrowed.get(d.key, d) for d in discrete_dimensions()]
     return {"tag": tag, "envs": envs, "algo": algo, "config": cfg, "objective": objective, "budget": budget,
             "sessions": sessions, "iterations": iterations, "rollouts": rollouts, "seed": seed,
-            "vary": [[d.key, d.lo, d.hi] for d in dims], "startup_trials": startup_trials(budget),
-            "optuna": optuna.__version__}
+            "discrete": [[d.key, d.lo, d.hi] for d in discrete],
+            "vary": [[d.key, d.lo, d.hi] for d in dims if d.key not in DISCRETE],
+            "pareto": parse_pareto(pareto), "startup_trials": startup_trials(budget), "optuna": optuna.__version__}
 
 
 def startup_trials(budget: int) -> int:
@@ -143,7 +170,10 @@ def study_id_for(spec: dict[str, Any]) -> str:
 
 
 def dimensions(spec: dict[str, Any]) -> list[Dimension]:
-    return family_dimensions() + [Dimension(k, lo, hi) for k, lo, hi in spec["vary"]]
+    """The study's search box: the family, the discrete choices (none in a study recorded before they
+    were searched) and the --vary fields, in that order (the order replay asks them in)."""
+    return (family_dimensions() + [Dimension(k, lo, hi, integer=True) for k, lo, hi in spec.get("discrete", [])]
+            + [Dimension(k, lo, hi) for k, lo, hi in spec["vary"]])
 
 
 # the outer loop ------------------------------------------------------------------------------------
@@ -153,11 +183,12 @@ class Study:
 
     def __init__(self, home: Path, study_id: str, workers: int = 1,
                  display: Callable[[list[str]], Any] | None = None,
-                 on_candidate: Callable[[Candidate], None] | None = None):
+                 on_candidate: Callable[[Candidate], None] | None = None, scheduler: str | None = None):
         check_count("--workers", workers)
         self.home = Path(home)
         self.id = study_id
         self.workers = workers
+        self.scheduler = scheduler  # a Dask scheduler's address: each candidate's runs learn on its cluster
         self.display = display  # a candidate's runs -> a progress display (context manager with tick()) or None
         self.on_candidate = on_candidate
         with Ledger(self.home) as led:
@@ -179,7 +210,7 @@ class Study:
         if d.fin.shape != "family":
             return None
         params = dict(zip(FAMILY_KEYS, d.fin.family))
-        for key, lo, hi in self.spec["vary"]:
+        for key, lo, hi in self.spec.get("discrete", []) + self.spec["vary"]:
             section, _, name = key.partition(".")
             value = getattr(getattr(d, section), name)
             if not lo <= value <= hi:
@@ -223,21 +254,22 @@ class Study:
         with Ledger(self.home) as led:
             try:
                 d = candidate_design(load_design(led, self.spec["tag"]), params, parent, f"{self.id} #{n}")
-                made = new_design(led, d).design
-                tag, parent = made.tag, made.parent  # a design registered before keeps its own lineage
+                made = new_design(led, d)
+                tag, parent = made.design.tag, made.design.parent  # one registered before keeps its lineage
             except UserError as e:
                 c = Candidate(n, params, None, parent, None, None, str(e), [], {})
                 studies.add_candidate(led, self.id, c)
                 return c
             run_ids = self.runs_of(led, tag, done)
         per_env, invalid = self.learn_and_score(run_ids)
-        if invalid:
-            c = Candidate(n, params, tag, parent, None, None,
-                          f"the final mean policy made no valid trial in run {', '.join(invalid)}", run_ids, per_env)
-        else:
-            score, err = score_of(per_env, self.spec["objective"])
-            c = Candidate(n, params, tag, parent, score, err, None, run_ids, per_env)
         with Ledger(self.home) as led:
+            secondary = measure(made.rendered.mass["total_g"], made.rendered.cut_time_s, led, run_ids)
+            if invalid:
+                c = Candidate(n, params, tag, parent, None, None, f"the final mean policy made no valid trial in "
+                              f"run {', '.join(invalid)}", run_ids, per_env, secondary)
+            else:
+                score, err = score_of(per_env, self.spec["objective"])
+                c = Candidate(n, params, tag, parent, score, err, None, run_ids, per_env, secondary)
             studies.add_candidate(led, self.id, c)
         return c
 
@@ -248,10 +280,10 @@ class Study:
         if todo:
             shown = self.display(todo) if self.display else None
             if shown is None:
-                learn(self.home, todo, self.workers)
+                learn(self.home, todo, self.workers, self.scheduler)
             else:
                 with shown:
-                    learn(self.home, todo, self.workers, tick=shown.tick)
+                    learn(self.home, todo, self.workers, self.scheduler, tick=shown.tick)
         per_env: dict[str, list[float]] = {}
         invalid = []
         with Ledger(self.home) as led:
@@ -268,49 +300,38 @@ class Study:
         with Ledger(self.home) as led:
             return status_of(led.run(rid)) != "finished"
 
-    def runs_of(self, led: Ledger, tag: str, done: list[Candidate]) -> list[str]:
-        """The candidate's runs, sessions per environment: those an interrupted attempt created (this study's,
-        not yet claimed by a recorded candidate), then new ones."""
+    def runs_of(self, led: Ledger, tag: str, done: list[Candidate], seeds: range | None = None) -> list[str]:
+        """The candidate's runs, sessions per environment (the study's seeds, or `seeds`): those an
+        interrupted attempt created (this study's, not yet claimed by a recorded candidate), then new ones."""
         sp = self.spec
+        seeds = seeds if seeds is not None else search_seeds(sp)
         claimed = {rid for c in done for rid in c.runs}
         mine = [r for r in led.runs(tag) if r["created"] >= self.row["created"] and r["id"] not in claimed
                 and r["algo"] == sp["algo"] and r["config"] == sp["config"] and r["iterations"] == sp["iterations"]
                 and r["rollouts"] == sp["rollouts"] and r.get("sim_version") == model_version(r["env"])]
         ids = []
         for env in sp["envs"]:
-            for seed in range(sp["seed"], sp["seed"] + sp["sessions"]):
+            for seed in seeds:
                 found = [r["id"] for r in mine if r["env"] == env and r["seed"] == seed]
                 ids += found[:1] or create_runs(led, tag, env, sp["algo"], seed, 1, sp["iterations"], sp["rollouts"],
                                                 sp["config"])
         return ids
 
 
+def search_seeds(spec: dict[str, Any]) -> range:
+    """The session seeds every candidate learns with."""
+    return range(spec["seed"], spec["seed"] + spec["sessions"])
+
+
 def create_study(home: Path, tag: str, envs: list[str], algo: str, objective: str, budget: int, sessions: int,
-                 iterations: int, rollouts: int, seed: int, vary: list[str]) -> str:
+                 iterations: int, rollouts: int, seed: int, vary: list[str], pareto: str | None = None) -> str:
     """Check the settings and record a new study; its id."""
     with Ledger(home) as led:
-        spec = study_spec(led, tag, envs, algo, objective, budget, sessions, iterations, rollouts, seed, vary)
+        spec = study_spec(led, tag, envs, algo, objective, budget, sessions, iterations, rollouts, seed, vary,
+                          pareto)
         study_id = study_id_for(spec)
         studies.add_study(led, study_id, spec)
     return study_id
-
-
-def baseline(home: Path, study_id: str, fins: tuple[str, ...] = ("caretta", "rectangle", "natator", "ellipse"),
-             workers: int = 1) -> list[dict[str, Any]]:
-    """The library fins on the start design, learned and scored with the study's budget, seeds and objective."""
-    st = Study(home, study_id, workers)
-    with Ledger(home) as led:
-        start = load_design(led, st.spec["tag"])
-        done = studies.candidates(led, study_id)
-    out = []
-    for fin in fins:
-        with Ledger(home) as led:
-            tag = new_design(led, start.with_fin(fin).with_label(f"fin {fin}", start.tag)).rendered.tag
-            run_ids = st.runs_of(led, tag, done)
-        per_env, invalid = st.learn_and_score(run_ids)
-        score, err = score_of(per_env, st.spec["objective"]) if not invalid else (None, None)
-        out.append({"fin": fin, "tag": tag, "score": score, "stderr": err, "runs": run_ids})
-    return out
 
 
 def best(cands: list[Candidate]) -> Candidate | None:

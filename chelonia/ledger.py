@@ -19,7 +19,7 @@ from typing import Any, Callable, TypeVar
 
 from chelonia.errors import UserError
 
-SCHEMA = 4
+SCHEMA = 5
 DB_NAME = "chelonia.sqlite"
 LEASE_S = 30.0  # a lease whose heartbeat is older than this is stale and may be taken over
 OPEN_RETRY_S = 30.0  # how long opening a busy new ledger is retried
@@ -61,9 +61,10 @@ CREATE TABLE IF NOT EXISTS candidates (
 CREATE INDEX IF NOT EXISTS runs_tag ON runs (tag);
 """
 # columns added since schema 1: (table, column, declaration); sim_version (schema 3): the simulator model;
-# schema 4 added the tables of co-design studies and their candidates (chelonia.studies)
+# schema 4 added the tables of co-design studies and their candidates (chelonia.studies); schema 5 each
+# candidate's secondary objectives (NULL for candidates recorded before)
 ADDED_COLUMNS = (("runs", "options", "TEXT"), ("evaluations", "options", "TEXT"), ("runs", "sim_version", "TEXT"),
-                 ("evaluations", "sim_version", "TEXT"))
+                 ("evaluations", "sim_version", "TEXT"), ("candidates", "secondary", "TEXT"))
 
 T = TypeVar("T")
 

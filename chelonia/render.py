@@ -41,6 +41,7 @@ class Rendered:
     artifacts: dict[str, str]  # relative path -> sha256
     checks: dict[str, list[dict[str, Any]]]
     mass: dict[str, float]
+    cut_time_s: float  # BUILD.md's estimated laser time of every sheet of the design
 
 
 def fin_letter(d: CrawlerDesign) -> str:
@@ -112,6 +113,7 @@ def render_files(d: CrawlerDesign, force: bool = False, body_unchanged_from: str
         "checks": {**{folder.replace("/sheet-", "-"): _checks(r) for folder, r in placed}, "horns": horns.checks(),
                    "loads": loads.checks()},
         "mass": mass,
+        "cut_time_s": round(sum(e.seconds for _, r in placed for e in r.effort), 1),
         "fin": d.fin_outline().summary(),
         "sheets": {f"{folder.replace('/sheet-', '-')}_mm": [round(v, 3) for v in r.sheet.size_mm]
                    for folder, r in placed},
@@ -155,5 +157,5 @@ def render(d: CrawlerDesign, home: Path, force: bool = False, body_unchanged_fro
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     artifacts["design.json"] = hashlib.sha256(files["design.json"]).hexdigest()
-    return Rendered(d.tag, target, artifacts, summary["checks"], summary["mass"])
+    return Rendered(d.tag, target, artifacts, summary["checks"], summary["mass"], summary["cut_time_s"])
 

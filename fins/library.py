@@ -13,6 +13,7 @@ and an ellipse with the same span.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +31,13 @@ class Claw:
 
 
 @dataclass(frozen=True)
+class Scallops:
+    count: int  # convex arcs (scales) along the trailing edge
+    depth: float  # scallop depth / largest chord
+    stretch: tuple[float, float]  # span stations the scalloped edge covers
+
+
+@dataclass(frozen=True)
 class Species:
     """A turtle fore-flipper: a family base plus claws and trailing-edge scallops."""
 
@@ -41,6 +49,10 @@ class Species:
     scales: int  # scallops along the trailing edge
     scale_depth: float  # scallop depth / largest chord
     scale_span: tuple[float, float]  # span stations the scalloped edge covers
+
+    @property
+    def scallops(self) -> Scallops:
+        return Scallops(self.scales, self.scale_depth, self.scale_span)
 
 
 SPECIES = {
@@ -63,6 +75,17 @@ SPECIES = {
 RECTANGLE = (0.40, 0.50, 1.0, 1.0, 0.0, 0.5)  # family member: a plain rectangle, chord 0.4 span
 ELLIPSE = (0.50, 0.50, 0.0, 0.0, 0.0, 0.5)  # family member: an ellipse, minor axis 0.5 span
 
+# What a family fin carries with fin.claws = n and fin.scallops = m: the first n of the loggerhead's claws
+# (A has two, the most of the library's species; Wyneken 2001) and m scallops of the loggerhead's depth
+# over its scalloped stretch of the trailing edge. Up to 8 scallops: the species have 4 and 5.
+FAMILY_CLAWS = SPECIES["caretta"].claws
+MAX_SCALLOPS = 8
+
+
+def family_scallops(count: int) -> Scallops:
+    return dataclasses.replace(SPECIES["caretta"].scallops, count=count)
+
+
 LETTERS = {"caretta": "A", "rectangle": "B", "natator": "C", "ellipse": "D"}
 LIBRARY = ("caretta", "rectangle", "natator", "ellipse")
 
@@ -79,24 +102,36 @@ def claw_offset(s: np.ndarray, claws: tuple[Claw, ...], span_mm: float) -> np.nd
     return out
 
 
-def scallop_offset(s: np.ndarray, sp: Species, c_max: float) -> np.ndarray:
+def scallop_offset(s: np.ndarray, sc: Scallops, c_max: float) -> np.ndarray:
     """Outward offset of the trailing edge: one convex arc per scale, notches between them."""
-    s0, s1 = sp.scale_span
+    s0, s1 = sc.stretch
     u = np.clip((s - s0) / (s1 - s0), 0.0, 1.0)
     inside = (s >= s0) & (s <= s1)
-    return np.where(inside, sp.scale_depth * c_max * np.abs(np.sin(np.pi * sp.scales * u)), 0.0)
+    return np.where(inside, sc.depth * c_max * np.abs(np.sin(np.pi * sc.count * u)), 0.0)
+
+
+def dressed_polygon(base: tuple[float, ...], claws: tuple[Claw, ...], sc: Scallops, span_mm: float,
+                    n: int = 96) -> Polygon:
+    """The family member `base` with claws on its leading edge and scallops on its trailing edge; without
+    either, exactly `family.family_polygon(base, span_mm, n)`."""
+    why = family.check_params(tuple(base))
+    if why is not None:
+        raise ValueError(f"fin.family: {why}")
+    breaks = [c.station for c in claws] + [c.station - c.base for c in claws]
+    breaks += [c.station + 0.2 * c.base for c in claws]
+    if sc.count:
+        s0, s1 = sc.stretch
+        breaks += list(s0 + (s1 - s0) * np.arange(sc.count + 1) / sc.count)
+    s = family.stations(n, tuple(breaks))
+    x, y_le, y_te = family.edges(base, span_mm, s)
+    if not claws and not sc.count:
+        return family.polygon_from_edges(x, y_le, y_te)
+    c_max = base[0] * span_mm
+    return family.polygon_from_edges(x, y_le + claw_offset(s, claws, span_mm), y_te - scallop_offset(s, sc, c_max))
 
 
 def species_polygon(sp: Species, span_mm: float) -> Polygon:
-    breaks = [c.station for c in sp.claws] + [c.station - c.base for c in sp.claws]
-    breaks += [c.station + 0.2 * c.base for c in sp.claws]
-    s0, s1 = sp.scale_span
-    breaks += list(s0 + (s1 - s0) * np.arange(sp.scales + 1) / sp.scales)
-    s = family.stations(96, tuple(breaks))
-    x, y_le, y_te = family.edges(sp.base, span_mm, s)
-    c_max = sp.base[0] * span_mm
-    return family.polygon_from_edges(x, y_le + claw_offset(s, sp.claws, span_mm),
-                                     y_te - scallop_offset(s, sp, c_max))
+    return dressed_polygon(sp.base, sp.claws, sp.scallops, span_mm)
 
 
 def library_fin(name: str, span_mm: float) -> FinOutline:
@@ -112,8 +147,21 @@ def library_fin(name: str, span_mm: float) -> FinOutline:
     return outline_from_polygon(name, poly)
 
 
-def family_fin(params: tuple[float, ...], span_mm: float, name: str = "family") -> FinOutline:
-    return outline_from_polygon(name, family.family_polygon(params, span_mm))
+def family_fin(params: tuple[float, ...], span_mm: float, name: str = "family", claws: int = 0,
+               scallops: int = 0) -> FinOutline:
+    """The smooth-family member `params` with the first `claws` of FAMILY_CLAWS and `scallops` scallops."""
+    if not (0 <= claws <= len(FAMILY_CLAWS) and 0 <= scallops <= MAX_SCALLOPS):
+        raise ValueError(f"family fin: claws = {claws}, scallops = {scallops}: must be in [0, {len(FAMILY_CLAWS)}] "
+                         f"and [0, {MAX_SCALLOPS}]")
+    dressed = claws or scallops
+    poly = dressed_polygon(params, FAMILY_CLAWS[:claws], family_scallops(scallops), span_mm, 96 if dressed else 48)
+    return outline_from_polygon(features_name(name, claws, scallops), poly)
+
+
+def features_name(name: str, claws: int, scallops: int) -> str:
+    """`family` with its claws and scallops, as BUILD.md and the sheet preview name the fin."""
+    parts = [f"{k} {what}{'s' if k > 1 else ''}" for k, what in ((claws, "claw"), (scallops, "scallop")) if k]
+    return f"{name} with {' and '.join(parts)}" if parts else name
 
 
 def outline_from_polygon(name: str, poly: Polygon) -> FinOutline:
