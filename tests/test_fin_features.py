@@ -20,6 +20,7 @@ from fins.library import FAMILY_CLAWS, MAX_SCALLOPS, SPECIES, family_fin, family
 from fins.outline import validate_outline
 from laminate.export import render_sheet
 from tests.conftest import run_cli
+from tests.inprocess import run_here
 
 LOGGERHEAD_BASE = SPECIES["caretta"].base
 
@@ -114,9 +115,9 @@ def test_every_value_in_the_box_is_a_simple_fin_that_passes_the_checks_or_is_ref
      ["fin.scallops = '2.5'", "integer"]),
 ])
 def test_bad_claws_and_scallops_are_one_line_and_nothing_is_written(home, sets, words):
-    proc = run_cli("design", "new", *[a for s in sets for a in ("--set", s)], home=home)
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2 and len(lines) == 1 and all(w in lines[0] for w in words), proc.stderr
+    code, out, err = run_here("design", "new", *[a for s in sets for a in ("--set", s)], home=home)
+    lines = err.strip().splitlines()
+    assert code == 2 and out == "" and len(lines) == 1 and all(w in lines[0] for w in words), err
     assert not (home / "designs").exists() or not any((home / "designs").iterdir())
 
 
