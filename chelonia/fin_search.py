@@ -38,7 +38,7 @@ from chelonia.designs import load_design, new_design
 from chelonia.errors import UserError
 from chelonia.ledger import Ledger
 from chelonia.loop import check_count, create_runs, learn, model_version, status_of, summary, validate_runs
-from chelonia.params import section_fields
+from chelonia.params import Param, section_fields
 from chelonia.secondaries import measure, parse_pareto
 from chelonia.studies import Candidate
 from fins import family
@@ -64,13 +64,14 @@ def family_dimensions() -> list[Dimension]:
     return [Dimension(key, b.lo, b.hi) for key, b in zip(FAMILY_KEYS, family.BOX)]
 
 
-def field_meta(key: str):
+def field_of(key: str) -> tuple[Param, Any]:
+    """The declaration and default of the design field `section.name`."""
     section, _, name = key.partition(".")
-    return {n: meta for n, meta, _ in section_fields(SECTIONS[section])}[name]
+    return {n: (meta, default) for n, meta, default in section_fields(SECTIONS[section])}[name]
 
 
 def discrete_dimensions() -> list[Dimension]:
-    return [Dimension(key, field_meta(key).lo, field_meta(key).hi, integer=True) for key in DISCRETE]
+    return [Dimension(key, field_of(key)[0].lo, field_of(key)[0].hi, integer=True) for key in DISCRETE]
 
 
 def parse_vary(item: str) -> Dimension:
@@ -173,7 +174,7 @@ def dimensions(spec: dict[str, Any]) -> list[Dimension]:
     """The study's search box: the family, the discrete choices (none in a study recorded before they
     were searched) and the --vary fields, in that order (the order replay asks them in)."""
     return (family_dimensions() + [Dimension(k, lo, hi, integer=True) for k, lo, hi in spec.get("discrete", [])]
-            + [Dimension(k, lo, hi) for k, lo, hi in spec["vary"]])
+            + [Dimension(k, lo, hi, isinstance(field_of(k)[1], int)) for k, lo, hi in spec["vary"]])
 
 
 # the outer loop ------------------------------------------------------------------------------------
