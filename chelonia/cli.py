@@ -460,11 +460,11 @@ def runs_cmd(tag: Optional[str] = typer.Argument(None), json_out: bool = JSON) -
     if json_out:
         print_json(rows)
         return
-    # the id already names the algorithm, environment and seed (`chelonia runs --json` has each field)
-    t = compact_table(id_column("run", [r["id"] for r in rows]), id_column("design", [r["tag"] for r in rows]),
-                      "status", "done", "best mean cm", "options")
+    # the id already names the design (its tag's first characters), the algorithm, environment and seed
+    # (`chelonia runs --json` has each field)
+    t = compact_table(id_column("run", [r["id"] for r in rows]), "status", "done", "best mean cm", "options")
     for r in rows:
-        t.add_row(r["id"], r["tag"], r["status"], f"{r['iterations_done']}/{r['iterations']}",
+        t.add_row(r["id"], r["status"], f"{r['iterations_done']}/{r['iterations']}",
                   f"{r['best_mean_reward']:.2f}" if r["best_mean_reward"] is not None else "-",
                   " ".join(f"{k}={v}" for k, v in changed_options(r["algo"], r["config"]).items()) or "defaults")
     console.print(t)

@@ -65,6 +65,10 @@ class Arm:
 
     def __post_init__(self) -> None:
         validate_section(self, "arm")
+        if not -self.fin_down_deg <= self.fin_neutral_deg <= self.fin_up_deg:
+            raise DesignError(f"arm.fin_neutral_deg = {self.fin_neutral_deg:g}: must lie within the fin joint's "
+                              f"limits, in [-{self.fin_down_deg:g}, {self.fin_up_deg:g}] deg "
+                              f"(-arm.fin_down_deg to arm.fin_up_deg)")
 
 
 @dataclass(frozen=True)

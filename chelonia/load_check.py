@@ -23,7 +23,8 @@ class LoadReport:
 
     @property
     def ok(self) -> bool:
-        return self.loads.base_nm <= self.limit_nm and self.loads.fin_nm <= self.limit_nm and self.fin_rivets is not None
+        return (self.loads.base_nm <= self.limit_nm and self.loads.fin_nm <= self.limit_nm
+                and self.fin_rivets is not None and self.loads.reach_mm > 0.0)
 
     def checks(self) -> list[dict[str, Any]]:
         L, lim = self.loads, self.limit_nm
@@ -31,7 +32,9 @@ class LoadReport:
                 ("fin servo load", L.fin_nm <= lim, f"{L.fin_nm:.3f} N·m of {lim:.3f} N·m allowed (1/5 of stall)"),
                 ("fin rivets", self.fin_rivets is not None,
                  f"{self.fin_rivets or mount.MAX_RIVETS} rivets, the most loaded at "
-                 f"{L.rivet_n[(self.fin_rivets or mount.MAX_RIVETS) - 2]:.2f} N of {RIVET_FORCE_N:.2f} N allowed")]
+                 f"{L.rivet_n[(self.fin_rivets or mount.MAX_RIVETS) - 2]:.2f} N of {RIVET_FORCE_N:.2f} N allowed"),
+                ("fin reaches the ground", L.reach_mm > 0.0,
+                 f"{L.reach_mm:.1f} mm deep at most over the fin joint's range, the body resting on the ground")]
         return [{"name": n, "ok": bool(ok), "detail": t, "where": []} for n, ok, t in rows]
 
 
@@ -76,6 +79,10 @@ def check_loads(d: CrawlerDesign, morphology: Morphology | None = None) -> LoadR
         report_pad(d, report)
         return report
     L, s = report.loads, planview.servo_of(d)
+    if L.reach_mm <= 0.0:
+        raise DesignError(f"fin.span_ratio = {d.fin.span_ratio:g}: the fin does not reach the ground anywhere in "
+                          f"the fin joint's range (arm.fin_up_deg to arm.fin_down_deg), so the robot cannot push "
+                          f"itself; make the fin longer or the arm's reach lower")
     if L.base_nm > report.limit_nm or L.fin_nm > report.limit_nm:
         joint, need = ("base", L.base_nm) if L.base_nm > report.limit_nm else ("fin", L.fin_nm)
         why = (f"the fin at its neutral angle asks {need:.3f} N·m of the {joint} servo, over 1/5 of the "

@@ -45,6 +45,7 @@ class Loads:
     base_nm: float  # torque the base servo needs
     fin_nm: float  # torque the fin servo needs (edgewise drag and weight)
     rivet_n: tuple[float, ...]  # the most loaded fin rivet's tension, for 2..MAX_RIVETS rivets
+    reach_mm: float  # deepest fin point below the surface anywhere in the fin joint's range, the body resting
 
 
 def _rotation(axis, q: float) -> np.ndarray:
@@ -78,9 +79,13 @@ def design_loads(m: Morphology, fin_areal_g_mm2: float) -> Loads:
     """The left limb's loads in the load case above (the right one mirrors it)."""
     pts, area = fin_elements(m.fin_mm)
     frame = np.asarray(m.fin_frame, dtype=float).T  # columns: fin x, y, z in the limb frame
+    flat = pts @ frame[:, :2].T
+    joint = np.asarray(m.shoulder_mm) + np.asarray(m.fin_joint_mm)
+    lo, hi = m.limits_rad[0]
+    reach = max(float(-(joint + flat @ _rotation(m.fin_axis, q).T)[:, 2].min()) for q in np.linspace(lo, hi, 9))
     rf = _rotation(m.fin_axis, m.neutral_rad[0])
-    local = (pts @ frame[:, :2].T) @ rf.T  # fin points about the fin joint, limb frame, mm
-    p = np.asarray(m.shoulder_mm) + np.asarray(m.fin_joint_mm) + local
+    local = flat @ rf.T  # fin points about the fin joint, limb frame, mm
+    p = joint + local
     depth_cm = np.clip(-p[:, 2], 0.0, None) / 10.0
     area_cm2 = area / 100.0
     sweep = ALPHA_SWEEP_N_CM3 * depth_cm * area_cm2  # N per element, normal to the plate
@@ -94,7 +99,7 @@ def design_loads(m: Morphology, fin_areal_g_mm2: float) -> Loads:
     centre = float(np.sum(sweep * pts[:, 0]) / drag) if drag > 0 else 0.0
     rivets = tuple(prying_tension(drag, centre, [x for x, _ in mount.rivets(n)])
                    for n in range(2, mount.MAX_RIVETS + 1))
-    return Loads(float(depth_cm.max() * 10.0), drag, base, edge + weight * lever, rivets)
+    return Loads(float(depth_cm.max() * 10.0), drag, base, edge + weight * lever, rivets, max(reach, 0.0))
 
 
 def fin_rivets_needed(loads: Loads) -> int | None:

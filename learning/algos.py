@@ -41,6 +41,8 @@ def _check_type(key: str, value: Any, kind: Any) -> Any:
         raise ValueError(f"{key} = {value!r}: must be an integer")
     if kind is float:
         if isinstance(value, (int, float, np.number)) and not isinstance(value, bool):
+            if not np.isfinite(value):
+                raise ValueError(f"{key} = {value!r}: must be a finite number")
             return float(value)
         raise ValueError(f"{key} = {value!r}: must be a number")
     if kind is str:

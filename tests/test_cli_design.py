@@ -19,7 +19,8 @@ def test_design_new_json_prints_tag_and_paths(home):
 
 def test_bad_input_exits_2_with_one_line_and_writes_nothing(home):
     for args in (["--set", "body.width_mm=-3"], ["--set", "arm.length_mm=25"], ["--fin", "octopus"],
-                 ["--set", "nonsense"], ["--set", "servo.profile=mg996r"], ["--parent", "ffffffffffff"]):
+                 ["--set", "nonsense"], ["--set", "servo.profile=mg996r"], ["--parent", "ffffffffffff"],
+                 ["--set", "arm.fin_neutral_deg=45"], ["--set", "arm.fin_up_deg=0", "--set", "arm.fin_neutral_deg=10"]):
         out = run_cli("design", "new", *args, home=home)
         assert out.returncode == 2, (args, out.stderr)
         lines = [l for l in out.stderr.splitlines() if l.strip()]
@@ -28,6 +29,8 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(home):
     said = {a: run_cli("design", "new", *a.split(), home=home).stderr for a in ("--fin octopus", "--set body.width_mm=abc")}
     assert "neither a fin of the library (caretta, natator, rectangle, ellipse)" in said["--fin octopus"]
     assert "body.width_mm = 'abc': must be a number in [80, 300]" in said["--set body.width_mm=abc"]
+    neutral = run_cli("design", "new", "--set", "arm.fin_neutral_deg=45", home=home).stderr
+    assert "arm.fin_neutral_deg = 45: must lie within the fin joint's limits, in [-55, 35] deg" in neutral
     assert not (home / "designs").exists() or not any((home / "designs").iterdir())
 
 

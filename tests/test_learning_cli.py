@@ -44,6 +44,8 @@ def test_options_are_stored_with_the_run_and_shown(learned):
 @pytest.mark.parametrize("args,named", [
     (["--algo-set", "latent=x"], "--algo-set: latent = 'x': must be an integer"),
     (["--algo-set", "init_std=-1"], "--algo-set: init_std = -1.0: must be > 0"),
+    (["--algo-set", "exp_h=inf"], "--algo-set: exp_h = inf: must be a finite number"),
+    (["--algo-set", "floor=-inf"], "--algo-set: floor = -inf: must be a finite number"),
     (["--algo-set", "basis=harmonics"], "--algo-set: basis = 'harmonics' with J = 10, T = 20"),
     (["--algo-set", "shrink=2"], "--algo-set: unknown option 'shrink'"),
     (["--algo-set", "latent"], "--algo-set 'latent': expected key=value"),

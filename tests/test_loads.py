@@ -31,7 +31,9 @@ def test_default_design_passes_with_margin_and_says_so():
     r = load_report(CrawlerDesign())
     assert r.ok and r.fin_rivets == 2 and r.limit_nm == pytest.approx(0.39 / 5)
     assert 0 < r.loads.base_nm < r.limit_nm and 0 < r.loads.fin_nm < r.limit_nm
-    assert [c["name"] for c in r.checks()] == ["base servo load", "fin servo load", "fin rivets"]
+    assert [c["name"] for c in r.checks()] == ["base servo load", "fin servo load", "fin rivets",
+                                               "fin reaches the ground"]
+    assert r.loads.reach_mm > r.loads.depth_mm > 0  # the fin joint's lowest angle digs deeper than neutral
 
 
 def test_loads_grow_with_the_fin_and_vanish_out_of_the_sand():
@@ -53,6 +55,15 @@ def test_a_fin_too_big_for_the_servo_is_refused_with_the_size_it_could_have():
     assert load_report(d.with_updates({"servo.profile": "ax12a", "arm.length_mm": "110"})).ok
 
 
+def test_a_fin_that_never_reaches_the_ground_is_refused():
+    d = CrawlerDesign().with_updates({"fin.shape": "ellipse", "fin.span_ratio": "0.3", "arm.fin_down_deg": "5",
+                                      "arm.fin_neutral_deg": "0", "arm.fin_up_deg": "5"})
+    assert load_report(d).loads.reach_mm == 0 and not load_report(d).ok
+    with pytest.raises(DesignError, match=r"^fin\.span_ratio = 0\.3: the fin does not reach the ground"):
+        check_loads(d)
+    assert load_report(d.with_updates({"arm.fin_down_deg": "55"})).ok
+
+
 def test_prying_loads_the_rivet_farthest_from_the_edge():
     f, centre = 2.0, 80.0
     xs = [x for x, _ in mount.rivets(2)]
@@ -64,7 +75,7 @@ def test_prying_loads_the_rivet_farthest_from_the_edge():
 
 def test_rivet_count_scales_with_the_load():
     def loads(*tensions):
-        return Loads(10.0, 1.0, 0.01, 0.01, tensions)
+        return Loads(10.0, 1.0, 0.01, 0.01, tensions, 20.0)
 
     assert fin_rivets_needed(loads(RIVET_FORCE_N * 0.9, 0.1)) == 2
     assert fin_rivets_needed(loads(RIVET_FORCE_N * 1.1, RIVET_FORCE_N * 0.9)) == 3

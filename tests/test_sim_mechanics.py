@@ -231,6 +231,15 @@ def test_an_infinitely_stiff_fin_is_the_rigid_fin_and_a_soft_one_bends():
     assert bent.reward[0] != pytest.approx(rigid.reward[0], rel=1e-2)
 
 
+def test_a_fin_held_whole_by_its_mount_is_rigid_and_its_loads_finite():
+    # a fin that ends inside the mount's clamp: nothing of it is free to bend
+    held = dataclasses.replace(M, fin_clamp_mm=float(np.max(np.asarray(M.fin_mm)[:, 0])) + 1.0)
+    crawler = Crawler(held, medium("poppy"))
+    assert crawler.fin.modes == 0
+    res = crawler.simulate(gait(np.pi, fin_offset=-0.2))
+    assert np.isfinite(res.torque).all() and np.isfinite(res.fin_force).all() and res.reward[0] != 0.0
+
+
 def test_fin_bending_keeps_mirror_symmetry():
     res = Crawler(dataclasses.replace(M, fin_layers=tuple((t, e * 1e-2, nu) for t, e, nu in M.fin_layers)),
                   medium("poppy")).simulate(gait(np.pi))

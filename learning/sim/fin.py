@@ -80,7 +80,7 @@ class FinModel:
         x0, y0, x1, y1 = outline_cm.bounds
         L = max(x1 - max(clamp_cm, x0), 1e-6)
         D = bending_stiffness(layers) / 10.0 if layers else np.inf  # N mm -> N cm
-        if modes == 0 or not layers:
+        if modes == 0 or not layers or x1 <= clamp_cm:  # a fin held whole by its mount does not bend
             return cls(clamp_cm, L, D, 0, np.zeros((0, 0)), np.zeros(0))
         g, w = np.polynomial.legendre.leggauss(quad_points)
         s = (g + 1.0) * L / 2.0
