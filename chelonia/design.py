@@ -81,7 +81,8 @@ class Fin:
     outline: tuple = param((), "-", "traced outline (shape = traced): x0, y0, x1, y1, ... in spans "
                            "from the root", max_len=4000)
     pitch_deg: float = param(0.0, "deg", "fin plate turned about its span axis on its mount (0: the plate "
-                             "holds the fin joint's axis; + turns the leading edge forward)", lo=-60, hi=60)
+                             "holds the fin joint's axis; + turns the leading edge forward; the cut files build 0 only)",
+                             lo=-60, hi=60)
     claws: int = param(0, "-", "claws on the leading edge (shape = family): the first n of the loggerhead's",
                        lo=0, hi=len(FAMILY_CLAWS))
     scallops: int = param(0, "-", "scallops along the trailing edge (shape = family), the loggerhead's depth "

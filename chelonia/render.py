@@ -83,6 +83,15 @@ def _checks(render: SheetRender) -> list[dict[str, Any]]:
             for c in render.checks]
 
 
+def mount_checks(d: CrawlerDesign) -> list[dict[str, Any]]:
+    """What the cut files can build of the fin's attitude: the fin-mount plate holds the fin flat."""
+    ok = d.fin.pitch_deg == 0
+    detail = ("the fin rivets flat to its mount plate (0 deg)" if ok else
+              f"fin.pitch_deg = {d.fin.pitch_deg:g}: the cut files hold the fin flat on its mount plate (0 deg) and "
+              f"no pitched mount is generated, so this fin cannot be built as simulated")
+    return [{"name": "fin pitch", "ok": ok, "detail": detail, "where": []}]
+
+
 def render_files(d: CrawlerDesign, force: bool = False, body_unchanged_from: str | None = None
                  ) -> tuple[dict[str, bytes], dict[str, Any]]:
     """Every artifact of a design as bytes, and the summary that goes into design.json."""
@@ -91,6 +100,8 @@ def render_files(d: CrawlerDesign, force: bool = False, body_unchanged_from: str
     body, fins = _render_sheets(d, loads.fin_rivets)
     placed = sheet_folders("body", body) + sheet_folders("fins", fins)
     failures = [c.message(folder) for folder, r in placed for c in r.failures()]
+    mount = mount_checks(d)
+    failures += [c["detail"] for c in mount if not c["ok"]]
     if failures and not force:
         raise CheckError(failures[0] + (f" (and {len(failures) - 1} more)" if len(failures) > 1 else "")
                          + "; use --force to write the files anyway")
@@ -111,7 +122,7 @@ def render_files(d: CrawlerDesign, force: bool = False, body_unchanged_from: str
     files["BUILD.md"] = build_md(d, body, fins, prints, loads, mass, body_unchanged_from).encode("utf-8")
     summary = {
         "checks": {**{folder.replace("/sheet-", "-"): _checks(r) for folder, r in placed}, "horns": horns.checks(),
-                   "loads": loads.checks()},
+                   "loads": loads.checks(), "mount": mount},
         "mass": mass,
         "cut_time_s": round(sum(e.seconds for _, r in placed for e in r.effort), 1),
         "fin": d.fin_outline().summary(),

@@ -34,6 +34,17 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(home):
     assert not (home / "designs").exists() or not any((home / "designs").iterdir())
 
 
+def test_a_pitched_fin_is_simulated_only_when_forced_since_its_mount_cannot_be_cut(home):
+    refused = run_cli("design", "new", "--fin", "rectangle", "--set", "fin.pitch_deg=60", home=home)
+    assert refused.returncode == 2 and "fin.pitch_deg = 60: the cut files hold the fin flat" in refused.stderr
+    assert not (home / "designs").exists() or not any((home / "designs").iterdir())
+    forced = json.loads(run_cli("design", "new", "--fin", "rectangle", "--set", "fin.pitch_deg=60", "--force",
+                                "--json", home=home, check=True).stdout)
+    assert not forced["checks_ok"]
+    meta = json.loads((home / "designs" / forced["tag"] / "design.json").read_text())
+    assert [c["ok"] for c in meta["checks"]["mount"]] == [False]
+
+
 def test_failed_check_is_refused_unless_forced(home, tmp_path):
     # a traced fin whose blade hangs on a 0.8 mm neck: a valid outline, but a ligament too thin to cut
     neck = [(12, -8), (40, -8), (40, -0.4), (44, -0.4), (44, -15), (90, -15), (90, 15), (44, 15), (44, 0.4),
