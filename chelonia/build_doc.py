@@ -7,6 +7,7 @@ from chelonia.build_steps import Step, fabrication_steps, fin_swap_steps, foldin
 from chelonia.design import CrawlerDesign
 from chelonia.fold_files import PNG_FILE
 from chelonia.load_check import LoadReport
+from chelonia.plan import servo_of
 from chelonia.markdown_text import escape as md_escape
 from chelonia.prints import Prints
 from laminate.export import SheetRender, sheet_folders
@@ -90,8 +91,10 @@ def build_md(d: CrawlerDesign, body: list[SheetRender], fins: list[SheetRender],
         ]
     lines += ["## Fabrication, in order", "", *_numbered(fabrication)]
     if not fin_only:
-        lines.append(f"{len(fabrication) + 1}. Fold (see below), mount the servos, rivet the printed horns to the "
-                     "stock horns and the links to the printed horns, rivet the fins to the fin-mount plates.")
+        onto = "stock horns" if servo_of(d).horn_holes else "servos' shafts"
+        lines.append(f"{len(fabrication) + 1}. Fold (see below), mount the servos, fasten the printed horns to the "
+                     f"{onto} ({servo_of(d).horn_fastener}), rivet the links to the printed horns and the fins to "
+                     "the fin-mount plates.")
         lines += ["", "## Folding and fitting", "",
                   f"The folded robot, joints at 0: `{PNG_FILE}`, and one STL per part in `fold/` (mm).", ""]
     else:

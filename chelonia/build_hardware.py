@@ -14,7 +14,9 @@ TEMPLATE_FILE = "servo-template.svg"
 
 def servo_bom(d: CrawlerDesign) -> list[str]:
     s = planview.servo_of(d)
-    return [f"- 4 x {s.model} servo ({s.mass_g:g} g each), IDs 1-4 in joint order fin_left, fin_right, "
+    name = s.model if "servo" in s.model.lower() else f"{s.model} servo"
+    wiring = "IDs 1-4" if s.protocol is not None else "on PWM channels 1-4"
+    return [f"- 4 x {name} ({s.mass_g:g} g each), {wiring} in joint order fin_left, fin_right, "
             f"base_left, base_right. Print `{TEMPLATE_FILE}` at 100 % (check its 50 mm scale bar) and hold "
             f"a servo on it before you cut",
             f"- printed: `{PLATE_FILE}` (the four horns on one bed) and `horns/coupon.stl`"]

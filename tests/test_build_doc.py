@@ -38,3 +38,12 @@ def test_stock_sheets_too_small_for_one_sheet_give_several_each_with_its_files()
         assert summary["sheets"][f"body-{s[-1]}_mm"] == [300.0, 200.0]
     assert summary["sheets"]["fins_mm"] == [300.0, 200.0]
     assert "2 body sheets, 300 x 200 mm" in files["BUILD.md"].decode()
+
+
+def test_a_pwm_servo_build_sheet_names_channels_not_bus_ids_and_its_horn_fastener():
+    from chelonia.build_hardware import servo_bom
+
+    sg90 = CrawlerDesign().with_updates({"servo.profile": "sg90", "servo.horn_plate_mm": "4.3"})
+    line = servo_bom(sg90)[0]
+    assert "on PWM channels 1-4" in line and "IDs" not in line and "servo (PWM) servo" not in line
+    assert "IDs 1-4" in servo_bom(CrawlerDesign())[0] and "XL-320 servo" in servo_bom(CrawlerDesign())[0]
