@@ -77,7 +77,8 @@ class Fin:
     shape: str = param("caretta", "-", "fin outline", choices=FIN_SHAPES)
     span_ratio: float = param(0.5, "-", "fin span / body width (all fins scale with the body)", lo=0.2, hi=1.2)
     family: tuple = param((), "-", "smooth-family parameters (shape = family): "
-                          + ", ".join(family.NAMES), max_len=len(family.BOX))
+                          + ", ".join(family.NAMES), max_len=len(family.BOX),
+                          items=tuple((b.lo, b.hi) for b in family.BOX))
     outline: tuple = param((), "-", "traced outline (shape = traced): x0, y0, x1, y1, ... in spans "
                            "from the root", max_len=4000)
     pitch_deg: float = param(0.0, "deg", "fin plate turned about its span axis on its mount (0: the plate "
@@ -321,8 +322,9 @@ class CrawlerDesign:
             except ValueError:
                 meta, default = {n: (m, d) for n, m, d in section_fields(SECTIONS[section])}[name]
                 kind = {int: "an integer", float: "a number"}.get(type(default), "")
-                raise DesignError(f"{key} = {text!r}: must be {kind + ' ' if kind else ''}{meta.range_text()} "
-                                  f"({meta.unit})") from None
+                unit = f" ({meta.unit})" if meta.unit != "-" else ""
+                raise DesignError(f"{key} = {text!r}: must be {kind + ' ' if kind else ''}{meta.range_text()}"
+                                  f"{unit}") from None
         return CrawlerDesign.from_spec(spec, label=self.label, parent=self.parent)
 
     def with_fin(self, name_or_path: str | Path, **import_options: Any) -> "CrawlerDesign":
@@ -421,10 +423,10 @@ def _check_consistency(d: CrawlerDesign) -> None:
                           f"for body.width_mm = {b.width_mm:g}")
     thick = d.stack.thickness_mm + d.servo.horn_plate_mm
     if thick > RIVET_GRIP_MM:
-        raise DesignError(f"stack.rigid_mm = {d.stack.rigid_mm:g}: laminate {d.stack.thickness_mm:.2f} mm + "
+        most = (RIVET_GRIP_MM - d.servo.horn_plate_mm - 2 * d.stack.adhesive_mm - d.stack.flexible_mm) / 2
+        raise DesignError(f"stack.rigid_mm = {d.stack.rigid_mm:g}: laminate {d.stack.thickness_mm:g} mm + "
                           f"horn flange {d.servo.horn_plate_mm:g} mm exceed the {RIVET_GRIP_MM:g} mm grip "
-                          f"of the rivets; must be <= "
-                          f"{(RIVET_GRIP_MM - d.servo.horn_plate_mm - 2 * d.stack.adhesive_mm - d.stack.flexible_mm) / 2:.2f} mm")
+                          f"of the rivets; must be <= {at_most(most)} mm")
     p = planview.plan(d)
     inner = p.plate.buffer(-planview.EDGE_MM)
     servo = planview.servo_of(d)
@@ -478,6 +480,12 @@ def _check_consistency(d: CrawlerDesign) -> None:
             hint = f"; must be >= {apex_gap / 2 + body.TIE_HOLE_MM + 2 * h.min_ligament_mm:.1f} mm"
         raise DesignError(f"{name} = {shown}: {where} would not be cut whole (it needs "
                           f"{h.min_ligament_mm:g} mm of material around it){hint}")
+
+
+def at_most(bound: float) -> str:
+    """An upper limit as text, rounded down (at a micrometre) so that the shown value is allowed and a
+    refused value never looks allowed: 1.675 for 1.675, never 1.68."""
+    return f"{math.floor(bound * 1e6 + 1e-6) / 1e6:.6f}".rstrip("0").rstrip(".")
 
 
 # the parameter that places each kind of hole, named when a hole would not be cut whole
