@@ -69,7 +69,7 @@ def check_robot(options: HardwareOptions) -> dict[str, Any]:
     report: dict[str, Any] = {"port": options.port, "baud": options.baud, "profile": options.profile,
                               "servos": {}, "problems": []}
     try:
-        bus = ServoBus(options.port, prof, options.ids, options.baud).connect()
+        bus = ServoBus(options.port, prof, options.ids, options.baud, options.latency_ms).connect()
     except (BusError, ValueError) as e:
         raise RobotUnavailable(str(e)) from None
     with bus:

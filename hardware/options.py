@@ -61,6 +61,7 @@ class HardwareOptions:
     watchdog_s: float = 1.0  # torque off if the control loop is silent this long during motion
     max_temperature_c: int = 60
     bus_error_limit: int = 3  # consecutive bus errors that abort a trial
+    latency_ms: float = 16.0  # the USB adapter's latency timer (U2D2/FTDI default 16 ms): a status packet is awaited 2x this + 2 ms
     log_dir: str = ""  # trial log and frames; empty: no files
     dry_run: bool = False
 
@@ -82,7 +83,7 @@ ROBOT_FILE_KEYS = tuple(f.name for f in dataclasses.fields(HardwareOptions) if f
 NUMBER_RANGES = {  # name: (lowest, highest, lowest allowed itself)
     "marker_side_cm": (0.0, 100.0, False), "step_s": (0.0, 10.0, False), "ramp_deg": (0.0, 90.0, False),
     "ramp_s": (0.0, 10.0, True), "max_step_deg": (0.0, 180.0, False), "watchdog_s": (0.0, 60.0, False),
-    "max_temperature_c": (20, 99, True), "bus_error_limit": (1, 100, True)}
+    "max_temperature_c": (20, 99, True), "bus_error_limit": (1, 100, True), "latency_ms": (0.0, 1000.0, False)}
 
 
 def _fail(name: str, value: Any, why: str) -> ValueError:

@@ -152,7 +152,7 @@ class HardwareEnv:
             raise RuntimeError("hardware: a dry run does not move the robot")
         try:
             if self.bus is None:
-                self.bus = ServoBus(o.port, self.profile, o.ids, o.baud)
+                self.bus = ServoBus(o.port, self.profile, o.ids, o.baud, o.latency_ms)
             if self.bus.port is None:
                 self.bus.connect()
             models = {}

@@ -18,6 +18,7 @@ from hardware.profiles import ServoProfile
 JOINTS = ("fin_left", "fin_right", "base_left", "base_right")
 DEFAULT_IDS = (1, 2, 3, 4)  # servo IDs in joint order
 BROADCAST_ID = 0xFE  # every servo on the bus; a broadcast WRITE gets no status packet (ROBOTIS e-Manual)
+RETRIES = 2  # a lost or corrupted status packet is asked for again this many times before it is a fault
 
 
 class BusError(RuntimeError):
@@ -65,7 +66,8 @@ class JointMap:
 
 
 class ServoBus:
-    def __init__(self, port: str, profile: ServoProfile, ids: tuple[int, ...] = DEFAULT_IDS, baud: int = 1_000_000):
+    def __init__(self, port: str, profile: ServoProfile, ids: tuple[int, ...] = DEFAULT_IDS, baud: int = 1_000_000,
+                 latency_ms: float = 16.0):
         if profile.protocol is None or profile.control is None:
             raise ValueError(f"servo profile {profile.name}: a PWM servo has no bus; use a Dynamixel profile")
         self.port_name = port
@@ -73,6 +75,7 @@ class ServoBus:
         self.table = profile.control
         self.ids = tuple(ids)
         self.baud = baud
+        self.latency_ms = latency_ms
         self.port = None
         self.packet = None
         self.errors = 0  # consecutive failed transactions
@@ -87,6 +90,13 @@ class ServoBus:
         from dynamixel_sdk import PacketHandler, PortHandler
 
         port = PortHandler(self.port_name)
+        latency = self.latency_ms
+
+        def await_status(packet_length: int) -> None:  # dynamixel-sdk's rule with this adapter's latency
+            port.packet_start_time = port.getCurrentTime()
+            port.packet_timeout = port.tx_time_per_byte * packet_length + 2.0 * latency + 2.0
+
+        port.setPacketTimeout = await_status
         try:
             opened = port.openPort() and port.setBaudRate(self.baud)
         except (serial.SerialException, OSError, termios.error) as e:  # e.g. /dev/null is no serial port
@@ -144,24 +154,34 @@ class ServoBus:
         if error:
             raise ServoFault(f"servo {servo_id}: {what}: {self.packet.getRxPacketError(error)} (error byte {error:#04x})")
 
+    def _asked(self, transaction, *args) -> tuple:
+        """One instruction and its status packet, asked again (RETRIES times at most) when the status
+        packet is lost or corrupted: each instruction here sets or reads a register, so asking twice is
+        asking once. A fault that persists reaches _check."""
+        from dynamixel_sdk import COMM_RX_CORRUPT, COMM_RX_TIMEOUT
+
+        for _ in range(RETRIES + 1):
+            with self.lock:
+                out = transaction(self.port, *args)
+            if out[-2] not in (COMM_RX_TIMEOUT, COMM_RX_CORRUPT):
+                break
+        return out
+
     def ping(self, servo_id: int) -> int:
         """The servo's model number."""
-        with self.lock:
-            model, result, error = self.packet.ping(self.port, servo_id)
+        model, result, error = self._asked(self.packet.ping, servo_id)
         self._check(servo_id, "ping", result, error)
         return model
 
     def read(self, servo_id: int, addr: int, size: int) -> int:
         fn = {1: self.packet.read1ByteTxRx, 2: self.packet.read2ByteTxRx, 4: self.packet.read4ByteTxRx}[size]
-        with self.lock:
-            value, result, error = fn(self.port, servo_id, addr)
+        value, result, error = self._asked(fn, servo_id, addr)
         self._check(servo_id, f"read {addr}", result, error)
         return value
 
     def write(self, servo_id: int, addr: int, value: int, size: int) -> None:
         fn = {1: self.packet.write1ByteTxRx, 2: self.packet.write2ByteTxRx, 4: self.packet.write4ByteTxRx}[size]
-        with self.lock:
-            result, error = fn(self.port, servo_id, addr, int(value))
+        result, error = self._asked(fn, servo_id, addr, int(value))
         self._check(servo_id, f"write {addr}", result, error)
 
     # the robot's needs ----------------------------------------------------------------------------

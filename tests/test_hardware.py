@@ -13,7 +13,7 @@ from hardware.camera import MarkerTracker, Scale, measure, synthetic_frame  # no
 from hardware.emulator import SYNC_WRITE, ServoEmulator, crc16  # noqa: E402
 from hardware.profiles import profile  # noqa: E402
 from hardware.reset import ManualReset, make_reset  # noqa: E402
-from hardware.servo import BusError, JointMap, ServoBus, ServoFault  # noqa: E402
+from hardware.servo import RETRIES, BusError, JointMap, ServoBus, ServoFault  # noqa: E402
 from learning.sim.morphology import default_morphology  # noqa: E402
 from tests.conftest import run_cli  # noqa: E402
 from tests.hardware_world import PX_PER_CM, START_PX  # noqa: E402
@@ -71,12 +71,19 @@ def test_limits_go_to_eeprom_and_clip_the_goal(bus):
     assert list(bus.positions()) == [700, 700, 300, 300]
 
 
+def test_a_status_packet_lost_once_is_asked_for_again(bus, emu):
+    emu.corrupt(3, packets=RETRIES)
+    assert bus.ping(3) == 350 and bus.errors == 0
+    emu.corrupt(3, packets=1)
+    assert bus.read(3, XL.control.present_position, 2) >= 0
+
+
 def test_faults_are_reported_not_hidden(bus, emu):
     emu.mute(2)
     with pytest.raises(BusError, match="servo 2: ping: .*no status packet"):
         bus.ping(2)
     emu.mute(2, False)
-    emu.corrupt(3)
+    emu.corrupt(3, packets=RETRIES + 1)  # corrupted every time it is asked
     with pytest.raises(BusError, match="servo 3: ping: .*Incorrect status packet"):
         bus.ping(3)
     emu.overheat(4)
