@@ -10,7 +10,9 @@ experiment, with the same geometry and path in both.
 2. strokes: one power stroke of each fin A-D at matched depth, body held -> force, impulse, the body's
    displacement (anchored-fin estimate, learning.dem.strokes.outcome), ranking;
 3. re-entry: the same stroke again in the bed the first one disturbed;
-4. a compliant fin: planned (learning/dem/__init__.py), waiting for the simulator's model.
+4. a compliant fin: the default design's fin stroke with the stack as built and with the thinnest board,
+   in the DEM (staggered coupling with the simulator's fin model) and in the simulator's RFT, each
+   beside the rigid fin (benchmarks/dem_compliant.py).
 Writes its own section of benchmarks/results.md (between markers) and the "dem" key of results.json."""
 from __future__ import annotations
 
@@ -23,18 +25,18 @@ from pathlib import Path
 import numpy as np
 from shapely.affinity import scale as scaled
 
+from benchmarks import dem_compliant
 from benchmarks.common import markers, save, table, with_section, write_atomic
 from chelonia.design import CrawlerDesign
 from learning.dem import DemError
 from learning.dem.bed import solid_fraction, surface_map
 from learning.dem.deck import Box
-from learning.dem.geometry import sheet
 from learning.dem.grains import MEDIA, CoarseGraining, overlap_fraction
 from learning.dem.plates import (PlateSetup, alpha_at_depths, plate_bed_box, plate_experiment, plunge_alpha,
                                  rft_alpha, steady_alpha)
 from learning.dem.reference import elements, path_forces
 from learning.dem.simulation import Workspace, drive, pour
-from learning.dem.strokes import G, Limb, StrokeSpec, immersed_backsweep, outcome, stroke_path
+from learning.dem.strokes import G, Limb, StrokeSpec, immersed_backsweep, outcome, place_stroke, stroke_path
 
 HERE = Path(__file__).resolve().parent
 BEGIN, END = markers("dem")
@@ -52,19 +54,22 @@ class Config:
     stroke: StrokeSpec
     stroke_margin: float  # m of bed around and below what the fins sweep
     reentry: dict  # medium -> fin letters
+    compliant: dict  # medium -> DEM grain diameter (mm) of the compliant fin's stroke bed
     stiffness_factor: float = 5.0
     coarse_check: float | None = None  # a finer grain for the coarse-graining check (x the plate grain)
+    coupling_iterations: int = 3  # per stretch of the compliant fin's coupling, at most
 
 
 # quick: a smoke run of every experiment (grains only ~4x smaller than the plate, ~2 across the fin's depth)
 QUICK = Config(plates={"poppy": ((0.0, 90.0), (0.0,))},
                plate_setup=PlateSetup(depth_turn=0.02, travel=0.01, margin=0.02, depths=(0.01, 0.02)),
                plate_diameter_mm=6.0, stroke_media={"poppy": 6.0},
-               stroke=StrokeSpec(-22 * DEG, 5 * DEG, -5 * DEG, 0.012), stroke_margin=0.015, reentry={"poppy": ("A",)})
+               stroke=StrokeSpec(-22 * DEG, 5 * DEG, -5 * DEG, 0.012), stroke_margin=0.015, reentry={"poppy": ("A",)},
+               compliant={"desert": 6.0}, coupling_iterations=2)
 FULL = Config(plates={"poppy": ((-45.0, 0.0, 45.0, 90.0), (-45.0, 0.0, 45.0, 90.0)), "desert": ((0.0, 90.0), (0.0,))},
               plate_setup=PlateSetup(margin=0.025), plate_diameter_mm=5.0, stroke_media={"poppy": 5.0},
               stroke=StrokeSpec(-35 * DEG, 10 * DEG, -10 * DEG, 0.025), stroke_margin=0.025,
-              reentry={"poppy": ("A",)}, coarse_check=0.8)
+              reentry={"poppy": ("A",)}, compliant={"poppy": 5.0, "desert": 5.0}, coarse_check=0.8)
 
 
 # --- experiment 1: plates --------------------------------------------------------------------------
@@ -165,10 +170,8 @@ def limb_and_fins():
     """The default design's left limb (m) and the four fins' outlines (fin frame, m)."""
     design = CrawlerDesign()
     m = design.morphology()
-    limb = Limb(tuple(np.asarray(m.shoulder_mm) * MM), tuple(m.base_axis), tuple(np.asarray(m.fin_joint_mm) * MM),
-                tuple(m.fin_axis), tuple(tuple(c) for c in m.fin_frame))
     fins = {letter: design.with_fin(name).fin_outline() for letter, name in FINS.items()}
-    return limb, fins, m.mass_kg
+    return Limb.of(m), fins, m.mass_kg
 
 
 def _scaled_polygon(outline):
@@ -190,26 +193,37 @@ def stroke_box(limb, fins, spec: StrokeSpec, margin: float = 0.025) -> Box:
     return Box(lo[0] - margin, hi[0] + margin, lo[1] - margin, hi[1] + margin, spec.depth + margin)
 
 
-def strokes(ws: Workspace, cfg: Config, zeta_dem: dict) -> tuple[list[dict], list[dict], dict, list[dict]]:
-    """(stroke rows, re-entry rows, traces for the plots, bed rows)."""
+class StrokeBeds:
+    """The stroke beds, one per medium and grain size, each poured once (seed 1) into the box that
+    holds every fin's stroke; their rows for the bed table."""
+
+    def __init__(self, ws: Workspace, cfg: Config):
+        limb, fins, _ = limb_and_fins()
+        self.ws, self.box = ws, stroke_box(limb, fins, cfg.stroke, cfg.stroke_margin)
+        self.beds, self.rows = {}, []
+
+    def __call__(self, name: str, diameter: float):
+        if (name, diameter) not in self.beds:
+            bed = pour(self.ws, MEDIA[name], CoarseGraining(diameter), self.box, seed=1)
+            self.beds[name, diameter] = bed
+            self.rows.append(_bed_row(name, "strokes", bed))
+        return self.beds[name, diameter]
+
+
+def strokes(ws: Workspace, cfg: Config, zeta_dem: dict, beds: StrokeBeds) -> tuple[list[dict], list[dict], dict]:
+    """(stroke rows, re-entry rows, traces for the plots)."""
     limb, fins, mass = limb_and_fins()
     spec = cfg.stroke
-    box = stroke_box(limb, fins, spec, cfg.stroke_margin)
-    rows, again, traces, beds = [], [], {}, []
+    rows, again, traces = [], [], {}
     for name, diameter in cfg.stroke_media.items():
         grains = MEDIA[name]
-        bed = pour(ws, grains, CoarseGraining(diameter), box, seed=1)
-        beds.append(_bed_row(name, "strokes", bed))
+        bed = beds(name, diameter)
         for letter, outline in fins.items():
             _note(f"stroke, {name}, fin {letter}")
-            pts = np.column_stack([outline.points * MM, np.zeros(len(outline.points))])
-            sp = stroke_path(limb, pts, spec)
-            dz = bed.state.surface - sp.surface
-            path = sp.path.shifted(dz)
-            mesh = limb.place(sheet(_scaled_polygon(outline), 0.6 * diameter * MM).reshape(-1, 3),
-                              *sp.start).reshape(-1, 3, 3) + [0.0, 0.0, dz]
+            placed = place_stroke(limb, _scaled_polygon(outline), spec, bed.state.surface, 0.6 * diameter * MM)
+            sp, path, mesh = placed.stroke, placed.path, placed.mesh
             cents, areas = elements(_scaled_polygon(outline), 24, 12)
-            cents = limb.place(cents, *sp.start) + [0.0, 0.0, dz]
+            cents = limb.place(cents, *sp.start) + [0.0, 0.0, placed.dz]
             normal = limb.normal(*sp.start)
             first = drive(ws, bed, mesh, path, spec.sample_dt, name=f"stroke-{name}-{letter}")
             rft = path_forces(cents, normal, areas, first.path, first.windows, bed.state.surface, grains.rft_zeta,
@@ -232,7 +246,7 @@ def strokes(ws: Workspace, cfg: Config, zeta_dem: dict) -> tuple[list[dict], lis
                 again.append(_reentry(ws, bed, first, mesh, path, spec, cents, areas, dem_o, weight,
                                       grains, name, letter, traces))
     _rank(rows)
-    return rows, again, traces, beds
+    return rows, again, traces
 
 
 def _reentry(ws, bed, first, mesh, path, spec, cents, areas, dem_o, weight, grains, name, letter, traces):
@@ -270,7 +284,7 @@ def _rank(rows: list[dict]) -> None:
 
 # --- presentation ---------------------------------------------------------------------------------
 
-def plots(plate_rows, traces) -> dict[str, bytes]:
+def plots(plate_rows, traces, compliant: dict | None = None) -> dict[str, bytes]:
     import io
 
     import matplotlib
@@ -323,6 +337,8 @@ def plots(plate_rows, traces) -> dict[str, bytes]:
             axes[i, 0].set_ylabel("thrust of two fins (N)")
             axes[i, 0].legend(fontsize=7)
         out["dem-strokes.png"] = _png(fig, plt, io)
+    if compliant and compliant["traces"]:
+        out["dem-compliant.png"] = _png(dem_compliant.figure(compliant, plt), plt, io)
     return out
 
 
@@ -365,7 +381,8 @@ def markdown(data: dict, images: list[str]) -> str:
     if data["reentry"]:
         parts += ["\n3. Re-entry: the same stroke again in the disturbed bed (RFT has no memory: ratio 1).\n",
                   table(data["reentry"])]
-    parts += ["\n4. Compliant fin: not run yet (waits for the simulator's compliant fin; plan in learning/dem).\n"]
+    if data.get("compliant"):
+        parts += ["\n", dem_compliant.markdown(data["compliant"], data["checks"].get("sensitivity"))]
     parts += [f"\n![{n}]({n})\n" for n in images]
     return "".join(parts)
 
@@ -379,6 +396,15 @@ def _fmt(d: dict) -> str:
     return ", ".join(f"{k} {v:.3f}" for k, v in d.items())
 
 
+def _compliant(ws: Workspace, cfg: Config, beds: StrokeBeds, stroke_rows: list[dict]) -> dict:
+    """Experiment 4, reusing experiment 2's drive of the same fin as its rigid fin in one drive."""
+    fin = CrawlerDesign().fin.shape
+    single = {r["medium"]: (r["impulse DEM N s"], r["lift impulse DEM"]) for r in stroke_rows
+              if r["fin"].endswith(f"({fin})") and cfg.stroke_media.get(r["medium"]) == cfg.compliant.get(r["medium"])}
+    return dem_compliant.experiment(ws, dem_compliant.CompliantConfig(cfg.compliant, cfg.stroke,
+                                                                      iterations=cfg.coupling_iterations), beds, single)
+
+
 def run(quick: bool = False) -> dict:
     cfg = QUICK if quick else FULL
     t0 = time.perf_counter()
@@ -386,12 +412,16 @@ def run(quick: bool = False) -> dict:
         with Workspace() as ws:
             plate_rows, depth_rows, zeta, checks = plates(ws, cfg)
             t_plates = time.perf_counter() - t0
-            stroke_rows, reentry_rows, traces, beds = strokes(ws, cfg, zeta)
+            beds = StrokeBeds(ws, cfg)
+            stroke_rows, reentry_rows, traces = strokes(ws, cfg, zeta, beds)
+            t_strokes = time.perf_counter() - t0 - t_plates
+            compliant = _compliant(ws, cfg, beds, stroke_rows)
     except DemError as e:
         print(f"dem: {e}", file=sys.stderr)
         raise SystemExit(2) from None
-    checks["beds"] += beds
+    checks["beds"] += beds.rows
     data = {"mode": "quick" if quick else "full", "wall_s": time.perf_counter() - t0, "plates_wall_s": t_plates,
+            "strokes_wall_s": t_strokes, "compliant_wall_s": time.perf_counter() - t0 - t_plates - t_strokes,
             "config": {"plates": cfg.plates, "depth_turn_cm": 100 * cfg.plate_setup.depth_turn,
                        "plunge_cm": [round(100 * cfg.plate_setup.plunge_from * cfg.plate_setup.depth_turn, 2),
                                      100 * cfg.plate_setup.depth_turn], "plate_diameter_mm": cfg.plate_diameter_mm,
@@ -400,12 +430,13 @@ def run(quick: bool = False) -> dict:
                                   "base_to_deg": cfg.stroke.base_to / DEG, "depth_cm": 100 * cfg.stroke.depth,
                                   "speed_m_s": cfg.stroke.speed}},
             "zeta_dem": zeta, "plates": plate_rows, "depths": depth_rows, "checks": checks,
-            "strokes": stroke_rows, "reentry": reentry_rows}
-    images = plots(plate_rows, traces)
+            "strokes": stroke_rows, "reentry": reentry_rows,
+            "compliant": {k: v for k, v in compliant.items() if k != "traces"}}
+    images = plots(plate_rows, traces, compliant)
     data = json.loads(json.dumps(data, default=float))
     # the force histories go to benchmarks/out only (results.json keeps the tables)
     save("dem", {**data, "traces": {" ".join(k): {n: np.asarray(v).tolist() for n, v in tr.items()}
-                                    for k, tr in traces.items()}})
+                                    for k, tr in traces.items()}, "compliant traces": compliant["traces"]})
     return {"markdown": markdown(data, list(images)), "images": images, **data}
 
 
@@ -419,3 +450,25 @@ def publish(section: str, images: dict[str, bytes], result: dict, md_path: Path,
     data = json.loads(json_path.read_text()) if json_path.exists() else {}
     data["dem"] = result
     write_atomic(json_path, json.dumps(data, indent=2, default=float) + "\n")
+
+
+def compliant_only(quick: bool = False) -> dict:
+    """Experiment 4 alone, into benchmarks/out/dem-compliant.json and .png (results.md untouched): the
+    same beds and decks as in the whole set, so the same numbers."""
+    cfg = QUICK if quick else FULL
+    t0 = time.perf_counter()
+    try:
+        with Workspace() as ws:
+            result = _compliant(ws, cfg, StrokeBeds(ws, cfg), [])
+    except DemError as e:
+        print(f"dem: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    result["wall_s"] = time.perf_counter() - t0
+    save("dem-compliant", result)
+    for name, png in plots([], {}, result).items():
+        write_atomic(HERE / "out" / name, png)
+    return result
+
+
+if __name__ == "__main__":  # python -m benchmarks.dem [--quick]: experiment 4 alone
+    print(dem_compliant.markdown(compliant_only("--quick" in sys.argv[1:]), None))

@@ -126,12 +126,14 @@ def steps_of(path: Path, dt: float) -> list[int]:
 
 def drive_deck(grains: Grains, scale: CoarseGraining, box: Box, dt: float, path: Path, sample_steps: int,
                youngs: float, restart_in: str, settle_steps: int = 0, keep_mesh: bool = False,
-               mesh_file: str = "intruder.stl") -> str:
+               mesh_file: str = "intruder.stl", load_steps: int = 0) -> str:
     """Read `restart_in`, put the intruder mesh in, drive it along `path` and write forces.txt: the
     force of the grains on the intruder (N, world axes) averaged over every `sample_steps` steps.
-    Prints DRIVE_START <step> where the path begins. Ends with after.restart and after.dump; with
-    keep_mesh the restart holds the moved mesh (a later deck that loads the same mesh file continues
-    from where it stopped), otherwise the mesh is removed first so the next deck starts afresh."""
+    Prints DRIVE_START <step> where the path begins. With load_steps, every load_steps steps of the
+    drive the mesh and the grains' force per area on each of its triangles go to load<step>.vtk.
+    Ends with after.restart and after.dump; with keep_mesh the restart holds the moved mesh (a later
+    deck that loads the same mesh file continues from where it stopped), otherwise the mesh is
+    removed first so the next deck starts afresh."""
     moves = [_move(seg, i, dt) for i, seg in enumerate(path.segments)]
     lines = _header() + [f"read_restart {restart_in}"] + _physics(grains, scale, box, dt, youngs) + [
         f"fix intruder all mesh/surface/stress file {mesh_file} type 2",
@@ -143,9 +145,13 @@ def drive_deck(grains: Grains, scale: CoarseGraining, box: Box, dt: float, path:
     lines += ["variable start equal step", 'print "DRIVE_START ${start}"',
               f"fix forces all ave/time 1 {sample_steps} {sample_steps} f_intruder[1] f_intruder[2] "
               f"f_intruder[3] file forces.txt"]
+    if load_steps:
+        lines.append(f"dump loads all mesh/vtk {load_steps} load*.vtk stresscomponents intruder")
     for i, (move, steps) in enumerate(moves):
         lines += [move, f"run {steps}", f"unfix move{i}"]
     lines.append("unfix forces")
+    if load_steps:
+        lines.append("undump loads")
     if not keep_mesh:
         lines += ["unfix intruder_wall", "unfix intruder"]
     lines += ["write_restart after.restart", "write_dump all custom after.dump id type x y z radius", ""]

@@ -4,6 +4,7 @@ slide at constant velocity), so the DEM and the RFT reference follow one and the
 Units SI (m, s, rad)."""
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,10 +76,47 @@ class Path:
         R, d = self.transform(t)
         return np.asarray(p0, dtype=float) @ R.T + d
 
+    def piece(self, t0: float, t1: float) -> "Path":
+        """The motion from t0 to t1 as a path of its own, for points at their positions at t0: the
+        segments' parts in that span (turns about the same fixed lines, slides at the same velocity)."""
+        out = []
+        for seg, a, b in zip(self.segments, self.boundaries()[:-1], self.boundaries()[1:]):
+            lo, hi = max(a, t0), min(b, t1)
+            if hi <= lo:
+                continue
+            part = dataclasses.replace(seg, duration=hi - lo)
+            if isinstance(seg, Turn):
+                part = dataclasses.replace(part, angle=seg.angle * (hi - lo) / seg.duration)
+            out.append(part)
+        return Path(tuple(out))
+
     def shifted(self, dz: float) -> "Path":
         """The same motion with every axis moved up by dz (for an intruder moved up by dz)."""
         return Path(tuple(Turn((s.origin[0], s.origin[1], s.origin[2] + dz), s.axis, s.angle, s.duration)
                           if isinstance(s, Turn) else s for s in self.segments))
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A rigid placement of an intruder's own frame: the world point of a local point l is
+    rotation @ l + origin (for a fin: its frame of span x, chord y, normal z)."""
+
+    rotation: np.ndarray  # (3, 3)
+    origin: np.ndarray  # (3,)
+
+    @classmethod
+    def of(cls, place) -> "Pose":
+        """From any rigid placement function of fin-frame points (N, 3) -> world points (N, 3)."""
+        o = place(np.zeros((1, 3)))[0]
+        return cls((place(np.eye(3)) - o).T, o)
+
+    def world(self, triangles: np.ndarray) -> np.ndarray:
+        return np.asarray(triangles) @ self.rotation.T + self.origin
+
+    @property
+    def normal(self) -> np.ndarray:
+        """The local z axis in the world."""
+        return self.rotation[:, 2]
 
 
 def plate_box(length: float, width: float, thickness: float) -> np.ndarray:

@@ -81,9 +81,27 @@ def read_averages(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def read_dump(path: Path) -> dict[str, np.ndarray]:
-    """A LAMMPS custom dump of one snapshot: column name -> values."""
+    """A LAMMPS custom dump of one snapshot: column name -> values, and "step" -> its time step (a
+    0-d array)."""
     lines = Path(path).read_text().splitlines()
+    step = int(lines[lines.index("ITEM: TIMESTEP") + 1])
     at = next(i for i, line in enumerate(lines) if line.startswith("ITEM: ATOMS"))
     names = lines[at].split()[2:]
     data = np.array([line.split() for line in lines[at + 1:] if line.strip()], dtype=float).reshape(-1, len(names))
-    return {n: data[:, k] for k, n in enumerate(names)}
+    return {"step": np.asarray(step), **{n: data[:, k] for k, n in enumerate(names)}}
+
+
+def read_mesh_stress(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """A `dump mesh/vtk ... stresscomponents` snapshot (legacy ASCII VTK, one triangle per cell, in
+    the order of the STL the mesh was read from): (triangles (T, 3, 3), force per area (T, 3)) of the
+    grains on each triangle at that step."""
+    tokens = Path(path).read_text().split()
+    at = tokens.index("POINTS")
+    n = int(tokens[at + 1])
+    points = np.array(tokens[at + 3:at + 3 + 3 * n], dtype=float).reshape(-1, 3, 3)
+    at = tokens.index("stress")
+    cells = int(tokens[at + 2])
+    stress = np.array(tokens[at + 4:at + 4 + 3 * cells], dtype=float).reshape(cells, 3)
+    if len(points) != cells:
+        raise DemError(f"{path}: {len(points)} triangles but {cells} stress values")
+    return points, stress

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import shutil
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path as FilePath
 
 import numpy as np
@@ -15,7 +15,7 @@ from learning.dem.bed import BedState, bed_state
 from learning.dem.deck import Box
 from learning.dem.geometry import Path, Slide, Turn, write_stl
 from learning.dem.grains import CoarseGraining, Grains, timestep
-from learning.dem.runner import DemError, read_averages, read_dump, run_deck
+from learning.dem.runner import DemError, read_averages, read_dump, read_mesh_stress, run_deck
 
 SETTLE_S = 0.1  # s of settling after the grains have fallen (kinetic energy per grain then ~1e-4 m g d)
 CLOUD_PACKING = 0.58  # expected poured packing, to size the grain count for a fill height
@@ -61,6 +61,7 @@ class Bed:
     radius: np.ndarray  # (N,) m
     seconds: float  # LIGGGHTS wall time that made it
     mesh: np.ndarray | None = None  # the intruder mesh the restart still holds (a drive continues it)
+    step: int = 0  # the time step the restart was written at
 
     @property
     def column(self) -> tuple[float, float, float, float]:
@@ -96,7 +97,7 @@ def _bed(grains, scale, box, dt, restart, dump, seconds, mesh=None) -> Bed:
     radius = atoms["radius"]
     m = 3e-3 * scale.diameter_mm
     state = bed_state(xyz, radius, (box.x0 + m, box.x1 - m, box.y0 + m, box.y1 - m))
-    return Bed(grains, scale, box, dt, restart, state, xyz, radius, seconds, mesh)
+    return Bed(grains, scale, box, dt, restart, state, xyz, radius, seconds, mesh, int(atoms["step"]))
 
 
 @dataclass(frozen=True)
@@ -106,6 +107,8 @@ class Drive:
     path: Path  # the path as played (whole time steps)
     after: Bed  # the bed when the path ended
     seconds: float
+    load_times: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (N,) s from the start of the path
+    loads: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))  # (N, T, 3) N per triangle then
 
 
 def as_played(path: Path, dt: float) -> Path:
@@ -116,9 +119,12 @@ def as_played(path: Path, dt: float) -> Path:
 
 
 def drive(ws: Workspace, bed: Bed, triangles: np.ndarray | None, path: Path, sample_dt: float,
-          settle: float = 0.0, keep_mesh: bool = False, name: str = "drive") -> Drive:
+          settle: float = 0.0, keep_mesh: bool = False, name: str = "drive", settle_steps: int | None = None,
+          load_dt: float = 0.0) -> Drive:
     """Drive an intruder (triangles (T, 3, 3) m, world pose at the path's start) through `bed`.
-    triangles None continues the mesh the bed's restart holds (a bed from a keep_mesh drive)."""
+    triangles None continues the mesh the bed's restart holds (a bed from a keep_mesh drive).
+    settle_steps (if given) replaces `settle`; with load_dt the force of the grains on every
+    triangle is read every load_dt seconds of the drive (Drive.loads)."""
     mesh = bed.mesh if triangles is None else np.asarray(triangles, dtype=float)
     if mesh is None:
         raise ValueError("drive: no intruder given and the bed holds none")
@@ -128,9 +134,11 @@ def drive(ws: Workspace, bed: Bed, triangles: np.ndarray | None, path: Path, sam
     shutil.copy(bed.restart, d / "in.restart")
     write_stl(d / "intruder.stl", mesh)
     sample = max(int(round(sample_dt / bed.dt)), 1)
-    settle_steps = int(round(settle / bed.dt))
+    if settle_steps is None:
+        settle_steps = int(round(settle / bed.dt))
+    load_steps = max(int(round(load_dt / bed.dt)), 1) if load_dt > 0 else 0
     text = deck.drive_deck(bed.grains, bed.scale, bed.box, bed.dt, path, sample, bed.grains.youngs, "in.restart",
-                           settle_steps=settle_steps, keep_mesh=keep_mesh)
+                           settle_steps=settle_steps, keep_mesh=keep_mesh, load_steps=load_steps)
     run = run_deck(d, text, ws.exe)
     start = _drive_start((d / "screen.txt").read_text(errors="replace"))
     steps, values = read_averages(d / "forces.txt")
@@ -139,7 +147,27 @@ def drive(ws: Workspace, bed: Bed, triangles: np.ndarray | None, path: Path, sam
     windows = np.column_stack([steps - sample - start, steps - start]) * bed.dt
     after = _bed(bed.grains, bed.scale, bed.box, bed.dt, d / "after.restart", d / "after.dump", run.seconds,
                  mesh if keep_mesh else None)
-    return Drive(windows, values[:, :3], as_played(path, bed.dt), after, run.seconds)
+    played = as_played(path, bed.dt)
+    times, loads = _triangle_loads(d, start, mesh) if load_steps else (np.zeros(0), np.zeros((0, len(mesh), 3)))
+    return Drive(windows, values[:, :3], played, after, run.seconds, times * bed.dt, loads)
+
+
+def _triangle_loads(d: FilePath, start: int, mesh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(steps after the start (N,), force on each triangle (N, T, 3)) from the drive's load dumps,
+    each removed once read (a stroke writes thousands)."""
+    files = sorted(((int(f.stem[len("load"):]), f) for f in d.glob("load*.vtk")), key=lambda sf: sf[0])
+    steps, loads = [], []
+    for step, f in files:
+        tri, stress = read_mesh_stress(f)
+        f.unlink()
+        if step <= start:
+            continue
+        if len(tri) != len(mesh):
+            raise DemError(f"{f}: {len(tri)} triangles, the intruder has {len(mesh)}")
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        steps.append(step - start)
+        loads.append(stress * area[:, None])
+    return np.asarray(steps, dtype=float), np.asarray(loads).reshape(-1, len(mesh), 3)
 
 
 def _drive_start(screen: str) -> int:

@@ -13,7 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from learning.dem.geometry import Path, Turn, rotation_matrix
+from shapely.geometry import Polygon
+
+from learning.dem.geometry import Path, Pose, Turn, rotation_matrix, sheet
+from learning.sim.morphology import Morphology
 
 G = 9.81  # m/s^2
 
@@ -25,6 +28,12 @@ class Limb:
     joint: tuple[float, float, float]
     fin_axis: tuple[float, float, float]
     frame: tuple[tuple[float, float, float], ...]  # fin x, y, z directions in the base-rotated frame (columns)
+
+    @classmethod
+    def of(cls, m: Morphology) -> "Limb":
+        """The left limb of a simulator morphology (mm -> m)."""
+        return cls(tuple(np.asarray(m.shoulder_mm) * 1e-3), tuple(m.base_axis), tuple(np.asarray(m.fin_joint_mm) * 1e-3),
+                   tuple(m.fin_axis), tuple(tuple(c) for c in m.fin_frame))
 
     def _rotations(self, q_fin: float, q_base: float) -> tuple[np.ndarray, np.ndarray]:
         return rotation_matrix(self.base_axis, q_base), rotation_matrix(self.fin_axis, q_fin)
@@ -102,6 +111,47 @@ def stroke_path(limb: Limb, outline: np.ndarray, spec: StrokeSpec) -> StrokePath
     segments = (fin_turn(spec.base_from, dive), Turn(shoulder, base_axis, sweep, abs(sweep) * r_base / spec.speed),
                 fin_turn(spec.base_to, -dive))
     return StrokePath(Path(segments), surface, touch, (touch, spec.base_from))
+
+
+@dataclass(frozen=True)
+class PlacedStroke:
+    """A fin's stroke in a bed: the stroke moved up by dz so the bed's surface is where the stroke
+    wants it, the fin's flat mesh in its own frame and where it starts."""
+
+    stroke: StrokePath
+    path: Path  # the stroke's path, moved up by dz
+    dz: float  # m
+    sheet: np.ndarray  # (T, 3, 3) m, fin frame
+    mesh: np.ndarray  # (T, 3, 3) m, at the path's start
+    pose: Pose  # the fin frame at the path's start
+
+    @property
+    def surface(self) -> float:
+        return self.stroke.surface + self.dz
+
+
+def place_stroke(limb: Limb, outline: Polygon, spec: StrokeSpec, surface: float, max_edge: float) -> PlacedStroke:
+    """The stroke of a fin `outline` (fin frame, m) in a bed whose surface is at `surface` (m),
+    meshed with triangle edges of about max_edge (m)."""
+    pts = np.column_stack([np.asarray(outline.exterior.coords)[:-1], np.zeros(len(outline.exterior.coords) - 1)])
+    sp = stroke_path(limb, pts, spec)
+    dz = surface - sp.surface
+    flat = sheet(outline, max_edge)
+    mesh = limb.place(flat.reshape(-1, 3), *sp.start).reshape(-1, 3, 3) + [0.0, 0.0, dz]
+    pose = Pose.of(lambda p: limb.place(p, *sp.start) + [0.0, 0.0, dz])
+    return PlacedStroke(sp, sp.path.shifted(dz), dz, flat, mesh, pose)
+
+
+def joint_angles(sp: StrokePath, path: Path, times: np.ndarray) -> np.ndarray:
+    """(q_fin, q_base) (T, 2) rad of the limb at `times` (s) along the stroke `path` (sp.path or its
+    played form): the plunge and the lift turn the fin joint, the sweep the base joint, each at a
+    constant rate."""
+    t = np.asarray(times, dtype=float)
+    b = path.boundaries()
+    plunge, sweep, lift = path.segments
+    frac = [np.clip((t - b[i]) / max(b[i + 1] - b[i], 1e-300), 0.0, 1.0) for i in range(3)]
+    return np.column_stack([sp.start[0] + plunge.angle * frac[0] + lift.angle * frac[2],
+                            sp.start[1] + sweep.angle * frac[1]])
 
 
 def immersed_backsweep(points: np.ndarray, areas: np.ndarray, path: Path, windows: np.ndarray,
