@@ -79,6 +79,33 @@ class Coupling:
 
 
 @dataclass(frozen=True)
+class FixedPoint:
+    """One stretch iterated to its fixed point: what the accepted run was bent by and returned."""
+
+    a_in: np.ndarray  # cm: the amplitudes the accepted run's mesh was bent by
+    a_out: np.ndarray  # cm: the amplitudes its load bends the fin to
+    tips: tuple[tuple[float, float], ...]  # per iteration: (tip it ran with, tip its load gives), cm
+    converged: bool
+    result: object  # what the accepted run returned besides its load
+
+
+def settle_stretch(run, bending: FinBending, a_start: np.ndarray, coupling: Coupling) -> FixedPoint:
+    """Iterate a stretch: run(mesh) drives the fin-frame mesh bent by a_in and returns (the force
+    along the unbent normal on each triangle at N instants (N, T), anything else); a_in starts at
+    a_start and becomes the a_out of its load until the two tips agree (`coupling`)."""
+    a_in, tips = np.asarray(a_start, dtype=float), []
+    for it in range(coupling.max_iterations):
+        normal_force, result = run(bending.deflected(a_in))
+        a_out = bending.amplitudes(bending.modal_load(normal_force))
+        tips.append((bending.tip(a_in), bending.tip(a_out)))
+        done = coupling.converged(*tips[-1])
+        if done or it + 1 == coupling.max_iterations:
+            return FixedPoint(a_in, a_out, tuple(tips), done, result)
+        a_in = a_out
+    raise AssertionError("unreachable: max_iterations >= 1")
+
+
+@dataclass(frozen=True)
 class Stretch:
     t0: float  # s: from the start of the path
     t1: float
@@ -118,33 +145,30 @@ def compliant_stroke(ws: Workspace, bed: Bed, bending: FinBending, pose: Pose, p
     bounds = stretch_bounds(sum(steps_of(played, bed.dt)), window, int(round(stretch_dt / (window * bed.dt))))
     align = (-bed.step) % window  # force windows fall on multiples of their length: start the first on one
     a = np.zeros(bending.model.modes)
-    current, windows, forces, tips, logs, seconds = bed, [], [], [], [], 0.0
+    current, windows, forces, tips, logs = bed, [], [], [], []
     for j, (s0, s1) in enumerate(bounds):
         t0, t1 = s0 * bed.dt, s1 * bed.dt
         R, d = played.transform(t0)
         piece = played.piece(t0, t1)
-        a_in, history, spent = a, [], 0.0
-        for it in range(coupling.max_iterations):
-            mesh = pose.world(bending.deflected(a_in)) @ R.T + d
-            run = drive(ws, current, mesh, piece, sample_dt, settle_steps=align if j == 0 else 0, load_dt=load_dt,
-                        name=f"{name}-{j:02d}-{it}")
-            spent += run.seconds
-            normals = np.array([played.transform(t0 + t)[0] @ pose.normal for t in run.load_times]).reshape(-1, 3)
-            a_out = bending.amplitudes(bending.modal_load(np.einsum("ntk,nk->nt", run.loads, normals)))
-            history.append((bending.tip(a_in), bending.tip(a_out)))
-            done = coupling.converged(*history[-1])
-            if done or it + 1 == coupling.max_iterations:
-                break
-            a_in = a_out
-        dt = run.windows[:, 1] - run.windows[:, 0]
-        mean = run.forces.T @ dt / dt.sum() if len(dt) else np.zeros(3)
-        sampled = run.loads.sum(axis=1).mean(axis=0) if len(run.loads) else np.zeros(3)
-        logs.append(Stretch(t0, t1, tuple(history), tuple(map(float, a_in)), done, tuple(map(float, sampled)),
-                            tuple(map(float, mean)), spent))
-        windows.append(run.windows + t0)
-        forces.append(run.forces)
-        tips.append(np.full(len(run.windows), bending.tip(a_in)))
-        current, a = run.after, a_out
-        seconds += spent
+        runs = []
+
+        def run(fin_mesh):
+            out = drive(ws, current, pose.world(fin_mesh) @ R.T + d, piece, sample_dt, settle_steps=align if j == 0 else 0,
+                        load_dt=load_dt, name=f"{name}-{j:02d}-{len(runs)}")
+            runs.append(out.seconds)
+            normals = np.array([played.transform(t0 + t)[0] @ pose.normal for t in out.load_times]).reshape(-1, 3)
+            return np.einsum("ntk,nk->nt", out.loads, normals), out
+
+        fixed = settle_stretch(run, bending, a, coupling)
+        out = fixed.result
+        dt = out.windows[:, 1] - out.windows[:, 0]
+        mean = out.forces.T @ dt / dt.sum() if len(dt) else np.zeros(3)
+        sampled = out.loads.sum(axis=1).mean(axis=0) if len(out.loads) else np.zeros(3)
+        logs.append(Stretch(t0, t1, fixed.tips, tuple(map(float, fixed.a_in)), fixed.converged,
+                            tuple(map(float, sampled)), tuple(map(float, mean)), float(sum(runs))))
+        windows.append(out.windows + t0)
+        forces.append(out.forces)
+        tips.append(np.full(len(out.windows), bending.tip(fixed.a_in)))
+        current, a = out.after, fixed.a_out
     return CompliantStroke(np.concatenate(windows), np.concatenate(forces), np.concatenate(tips), tuple(logs), played,
-                           current, seconds)
+                           current, float(sum(s.seconds for s in logs)))

@@ -148,26 +148,29 @@ def drive(ws: Workspace, bed: Bed, triangles: np.ndarray | None, path: Path, sam
     after = _bed(bed.grains, bed.scale, bed.box, bed.dt, d / "after.restart", d / "after.dump", run.seconds,
                  mesh if keep_mesh else None)
     played = as_played(path, bed.dt)
-    times, loads = _triangle_loads(d, start, mesh) if load_steps else (np.zeros(0), np.zeros((0, len(mesh), 3)))
-    return Drive(windows, values[:, :3], played, after, run.seconds, times * bed.dt, loads)
+    times, loads = _triangle_loads(d, start, mesh, played, bed.dt) if load_steps else (np.zeros(0),
+                                                                                       np.zeros((0, len(mesh), 3)))
+    return Drive(windows, values[:, :3], played, after, run.seconds, times, loads)
 
 
-def _triangle_loads(d: FilePath, start: int, mesh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(steps after the start (N,), force on each triangle (N, T, 3)) from the drive's load dumps,
-    each removed once read (a stroke writes thousands)."""
+def _triangle_loads(d: FilePath, start: int, mesh: np.ndarray, played: Path, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(times after the start (N,) s, force on each triangle (N, T, 3)) from the drive's load dumps,
+    each removed once read (a stroke writes thousands); every dumped triangle is checked to be where
+    the path put the mesh's triangle of that index."""
     files = sorted(((int(f.stem[len("load"):]), f) for f in d.glob("load*.vtk")), key=lambda sf: sf[0])
-    steps, loads = [], []
+    times, loads = [], []
     for step, f in files:
         tri, stress = read_mesh_stress(f)
         f.unlink()
         if step <= start:
             continue
-        if len(tri) != len(mesh):
-            raise DemError(f"{f}: {len(tri)} triangles, the intruder has {len(mesh)}")
+        t = (step - start) * dt
+        if tri.shape != mesh.shape or np.abs(tri - played.points(mesh, t)).max() > 1e-5:
+            raise DemError(f"{f}: its triangles are not the intruder's where the path put it at {t:.4f} s")
         area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-        steps.append(step - start)
+        times.append(t)
         loads.append(stress * area[:, None])
-    return np.asarray(steps, dtype=float), np.asarray(loads).reshape(-1, len(mesh), 3)
+    return np.asarray(times, dtype=float), np.asarray(loads).reshape(-1, len(mesh), 3)
 
 
 def _drive_start(screen: str) -> int:
