@@ -284,7 +284,7 @@ def _rank(rows: list[dict]) -> None:
 
 # --- presentation ---------------------------------------------------------------------------------
 
-def plots(plate_rows, traces, compliant: dict | None = None) -> dict[str, bytes]:
+def plots(plate_rows, traces, compliant: dict | None = None, mode: str = "full") -> dict[str, bytes]:
     import io
 
     import matplotlib
@@ -338,7 +338,7 @@ def plots(plate_rows, traces, compliant: dict | None = None) -> dict[str, bytes]
             axes[i, 0].legend(fontsize=7)
         out["dem-strokes.png"] = _png(fig, plt, io)
     if compliant and compliant["traces"]:
-        out["dem-compliant.png"] = _png(dem_compliant.figure(compliant, plt), plt, io)
+        out[f"dem-compliant-{mode}.png"] = _png(dem_compliant.figure(compliant, plt), plt, io)
     return out
 
 
@@ -432,7 +432,7 @@ def run(quick: bool = False) -> dict:
             "zeta_dem": zeta, "plates": plate_rows, "depths": depth_rows, "checks": checks,
             "strokes": stroke_rows, "reentry": reentry_rows,
             "compliant": {k: v for k, v in compliant.items() if k != "traces"}}
-    images = plots(plate_rows, traces, compliant)
+    images = plots(plate_rows, traces, compliant, data["mode"])
     data = json.loads(json.dumps(data, default=float))
     # the force histories go to benchmarks/out only (results.json keeps the tables)
     save("dem", {**data, "traces": {" ".join(k): {n: np.asarray(v).tolist() for n, v in tr.items()}
@@ -440,21 +440,21 @@ def run(quick: bool = False) -> dict:
     return {"markdown": markdown(data, list(images)), "images": images, **data}
 
 
-def publish(section: str, images: dict[str, bytes], result: dict, md_path: Path, json_path: Path) -> None:
-    """Write the DEM section into results.md and the "dem" key into results.json, keeping the rest;
+def publish(section: str, images: dict[str, bytes], result: dict, md_path: Path, json_path: Path,
+            name: str = "dem") -> None:
+    """Write the section `name` into results.md and its key into results.json, keeping the rest;
     every file is written whole (temporary file, then rename)."""
-    for name, png in images.items():
-        write_atomic(md_path.parent / name, png)
+    for image, png in images.items():
+        write_atomic(md_path.parent / image, png)
     md = md_path.read_text() if md_path.exists() else "# chelonia benchmarks\n"
-    write_atomic(md_path, with_section(md, section))
+    write_atomic(md_path, with_section(md, section, name))
     data = json.loads(json_path.read_text()) if json_path.exists() else {}
-    data["dem"] = result
+    data[name] = result
     write_atomic(json_path, json.dumps(data, indent=2, default=float) + "\n")
 
 
 def compliant_only(quick: bool = False) -> dict:
-    """Experiment 4 alone, into benchmarks/out/dem-compliant.json and .png (results.md untouched): the
-    same beds and decks as in the whole set, so the same numbers."""
+    """Experiment 4 alone: the same beds and decks as in the whole set, so the same numbers."""
     cfg = QUICK if quick else FULL
     t0 = time.perf_counter()
     try:
@@ -463,12 +463,20 @@ def compliant_only(quick: bool = False) -> dict:
     except DemError as e:
         print(f"dem: {e}", file=sys.stderr)
         raise SystemExit(2) from None
-    result["wall_s"] = time.perf_counter() - t0
+    return {"mode": "quick" if quick else "full", "wall_s": time.perf_counter() - t0, **result}
+
+
+def publish_compliant(result: dict, md_path: Path = HERE / "results.md", json_path: Path = HERE / "results.json") -> str:
+    """Experiment 4 alone into its own section ("dem-compliant") of results.md and key of results.json,
+    its traces into benchmarks/out; returns the section."""
     save("dem-compliant", result)
-    for name, png in plots([], {}, result).items():
-        write_atomic(HERE / "out" / name, png)
-    return result
+    images = plots([], {}, result, result["mode"])
+    section = (f"### DEM reference, experiment 4 alone ({result['mode']} run, {result['wall_s']:.0f} s)\n"
+               "`python -m benchmarks.dem` (full) or `--quick`; the same decks as in `python benchmarks/run.py dem`.\n"
+               + dem_compliant.markdown(result, None) + "".join(f"\n![{n}]({n})\n" for n in images))
+    publish(section, images, {k: v for k, v in result.items() if k != "traces"}, md_path, json_path, "dem-compliant")
+    return section
 
 
 if __name__ == "__main__":  # python -m benchmarks.dem [--quick]: experiment 4 alone
-    print(dem_compliant.markdown(compliant_only("--quick" in sys.argv[1:]), None))
+    print(publish_compliant(compliant_only("--quick" in sys.argv[1:])))

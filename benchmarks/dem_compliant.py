@@ -168,7 +168,7 @@ def figure(result: dict, plt):
                 conv_ax.semilogy(s["stretch t"], s["tolerance"], "k--", lw=1, label="tolerance")
         tip_ax.set_title(f"{name}: tip deflection along the normal (mm)")
         thrust_ax.set_title(f"{name}: thrust of two fins (N)")
-        conv_ax.set_title(f"{name}, {list(STACKS)[-1]}: |tip out - tip in| per stretch (mm, >= 1e-4)")
+        conv_ax.set_title(f"{name}, {list(STACKS)[-1]}: |tip out - tip in| (mm)")
         for ax in axes[i]:
             ax.set_xlabel("t (s)")
             ax.grid(alpha=0.3)
