@@ -4,6 +4,7 @@ from __future__ import annotations
 import signal
 import sqlite3
 import sys
+import textwrap
 import threading
 from pathlib import Path
 from typing import Any, Optional
@@ -56,9 +57,25 @@ def id_column(header: str, ids: list[str]) -> Column:
     return Column(header, no_wrap=True, overflow="fold", min_width=max([len(header), *map(len, ids)]))
 
 
+class WholeWordTable(Table):
+    """A table that wraps text between words: each column but the last (free text, which may fold) is at
+    least as wide as its longest word, where the terminal is wide enough for that."""
+
+    def __rich_console__(self, console, options):
+        before = [c.min_width for c in self.columns]
+        for c in self.columns[:-1]:
+            words = [w for cell in (c.header, *c.cells) if isinstance(cell, str) for w in cell.split()]
+            c.min_width = max([c.min_width or 0, *map(len, words)])
+        if self.__rich_measure__(console, options).minimum > options.max_width:
+            for c, w in zip(self.columns, before):
+                c.min_width = w
+        yield from super().__rich_console__(console, options)
+
+
 def compact_table(*columns: Column | str) -> Table:
-    """A table for narrow terminals and pipes: light borders; text that does not fit wraps, never cut."""
-    t = Table(box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True)
+    """A table for narrow terminals and pipes: light borders; text that does not fit wraps between
+    words, never cut."""
+    t = WholeWordTable(box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True)
     for c in columns:
         if isinstance(c, str):
             t.add_column(c, overflow="fold")
@@ -213,8 +230,10 @@ def design_params(markdown: bool = typer.Option(False, "--markdown", help="as a 
     elif markdown:
         sys.stdout.write(parameters_markdown())
     else:
-        t = Table("parameter", "unit", "default", "range", "help")
-        for r in parameter_rows():
+        rows = parameter_rows()
+        t = WholeWordTable(id_column("parameter", [r["parameter"] for r in rows]), "unit", "default", "range", "help",
+                           box=box.SIMPLE_HEAD)
+        for r in rows:
             t.add_row(r["parameter"], r["unit"], str(r["default"]), r["range"], r["help"])
         console.print(t)
 
@@ -442,11 +461,11 @@ def runs_cmd(tag: Optional[str] = typer.Argument(None), json_out: bool = JSON) -
     if json_out:
         print_json(rows)
         return
-    # the id already names the algorithm, environment and seed (`chelonia runs --json` has each field)
-    t = compact_table(id_column("run", [r["id"] for r in rows]), id_column("design", [r["tag"] for r in rows]),
-                      "status", "iterations", "best mean cm", "options")
+    # the id already names the design (its tag's first characters), the algorithm, environment and seed
+    # (`chelonia runs --json` has each field)
+    t = compact_table(id_column("run", [r["id"] for r in rows]), "status", "done", "best mean cm", "options")
     for r in rows:
-        t.add_row(r["id"], r["tag"], r["status"], f"{r['iterations_done']}/{r['iterations']}",
+        t.add_row(r["id"], r["status"], f"{r['iterations_done']}/{r['iterations']}",
                   f"{r['best_mean_reward']:.2f}" if r["best_mean_reward"] is not None else "-",
                   " ".join(f"{k}={v}" for k, v in changed_options(r["algo"], r["config"]).items()) or "defaults")
     console.print(t)
@@ -463,13 +482,19 @@ def codesign_cmd(
     rollouts: int = typer.Option(20, "--rollouts", help="rollouts per iteration (plus one of the mean policy)"),
     sessions: int = typer.Option(3, "--sessions", help="sessions per candidate and medium, seeds seed .. seed+N-1"),
     seed: int = typer.Option(0, "--seed", help="seeds the optimiser and the sessions"),
-    vary: list[str] = typer.Option([], "--vary", help="also search a number field, e.g. fin.span_ratio=0.6:1.0"),
+    vary: list[str] = typer.Option([], "--vary", help="also search a number field, e.g. fin.span_ratio=0.6:1.0, "
+                                   "or narrow a count, e.g. fin.scallops=0:4"),
+    pareto: Optional[str] = typer.Option(None, "--pareto", help="secondary objectives of the Pareto front, some of "
+                                         "mass,laser,torque"),
     workers: int = typer.Option(1, "--workers", help="local worker processes"),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:port)"),
     resume: Optional[str] = typer.Option(None, "--resume", help="continue an interrupted study"),
     json_out: bool = JSON,
 ) -> None:
-    """Co-design fin and gait: propose fins of the smooth family, learn each one's gait, keep the best."""
+    """Co-design fin and gait: propose fins of the smooth family with their claws and scallops, learn each
+    one's gait, keep the best."""
     from chelonia import fin_search, studies
+    from chelonia.cluster import connect as connect_cluster
     from chelonia.loop import check_count
     from chelonia.output import interactive
     from chelonia.progress import run_progress
@@ -478,15 +503,17 @@ def codesign_cmd(
     check_count("--workers", workers)
     home = writable_home(STATE["home"])
     if resume:
-        if tag or env or vary:
-            raise UserError("--resume continues a study with its own settings; drop TAG, --env and --vary")
+        if tag or env or vary or pareto is not None:
+            raise UserError("--resume continues a study with its own settings; drop TAG, --env, --vary and --pareto")
         with Ledger(home) as led:
             study_id = studies.study(led, resume)["id"]
     elif not tag:
         raise UserError("codesign: name the design TAG to start from (see `chelonia design list`) or --resume STUDY")
-    else:
+    if scheduler:  # the cluster answers before a study is recorded; each candidate's runs connect again
+        connect_cluster(scheduler).close()
+    if not resume:
         study_id = fin_search.create_study(home, tag, env or ["sim:poppy"], algo, objective, budget, sessions,
-                                         iterations, rollouts, seed, vary)
+                                           iterations, rollouts, seed, vary, pareto)
     shown = interactive(json_out)
     if shown:
         err_console.print(f"study {study_id}", highlight=False)
@@ -497,7 +524,7 @@ def codesign_cmd(
                               + (f" infeasible: {c.reason}" if c.reason else ""), highlight=False, soft_wrap=True)
 
     st = fin_search.Study(home, study_id, workers, display=lambda ids: run_progress(home, ids, json_out, "codesign"),
-                        on_candidate=announce)
+                          on_candidate=announce, scheduler=scheduler)
     try:
         cands = st.continue_()
     except KeyboardInterrupt as e:
@@ -512,20 +539,36 @@ def codesign_cmd(
 
 @app.command("studies")
 def studies_cmd(study: Optional[str] = typer.Argument(None, help="a study: its candidates"),
-                out: Optional[Path] = typer.Option(None, "--out", help="with STUDY: write study.md, study.json and "
-                                                   "the plots scores.png and best_fins.png into this folder"),
+                out: Optional[Path] = typer.Option(None, "--out", help="with STUDY: learn fins A-D and the winner "
+                                                   "on fresh seeds (once), then write the report into this folder"),
+                workers: int = typer.Option(1, "--workers", help="with --out: local worker processes"),
                 json_out: bool = JSON) -> None:
     """Co-design studies in the ledger, or one study's candidates."""
     from chelonia import studies
-    from chelonia.study_report import markdown, study_json, write_study
+    from chelonia.loop import check_count
+    from chelonia.progress import run_progress
+    from chelonia.study_report import markdown, study_json, write_report
 
-    if out is not None and not study:
-        raise UserError("--out: name the STUDY to write")
+    check_count("--workers", workers)
+    if out is not None:
+        if not study:
+            raise UserError("--out: name the STUDY to write")
+        home = writable_home(STATE["home"])
+        with Ledger(home) as led:
+            study_id = studies.study(led, study)["id"]
+        report = write_report(home, study_id, out, workers,
+                              display=lambda ids: run_progress(home, ids, json_out, "report"))
+        if json_out:
+            print_json(report)
+        else:
+            with Ledger(home) as led:
+                row, cands = studies.study(led, study_id), studies.candidates(led, study_id)
+            console.print(markdown(row, cands, report["baseline"], report["fresh"]), highlight=False, markup=False)
+            console.print(f"report: {out}", highlight=False)
+        return
     with read_ledger() as led:
         rows = [studies.study(led, study)] if study else studies.studies(led)
         cands = {r["id"]: studies.candidates(led, r["id"]) for r in rows}
-        if out is not None:
-            write_study(led, rows[0], cands[rows[0]["id"]], out)
     shown = [study_json(r, cands[r["id"]]) for r in rows]
     if study:
         if json_out:
@@ -585,6 +628,11 @@ def eval_cmd(run: str, env: str = typer.Option(..., "--env", help="environment t
         t.add_row(str(row["k"]), f"{lab:.2f}" if lab is not None else "-",
                   f"{sum(vals) / len(vals):.2f}" if vals else "invalid")
     console.print(t)
+    for row in res["iterations"]:
+        if row["invalid_reasons"]:
+            why = "; ".join(dict.fromkeys(row["invalid_reasons"]))
+            console.print(textwrap.shorten(f"iteration {row['k']}: {len(row['invalid_reasons'])} invalid: {why}",
+                                           console.width, placeholder=" …"), highlight=False, soft_wrap=True)
 
 
 @policy_app.command("export")
@@ -777,7 +825,9 @@ def run(args: list[str]) -> int:
         return code if isinstance(code, int) else 0
     except ClickException as e:
         if type(e).__name__ != "NoArgsIsHelpError":  # that one has printed the help already
-            error_line(e.format_message())
+            from chelonia.option_errors import unreadable_value_line
+
+            error_line(unreadable_value_line(e, args) or e.format_message())
         return e.exit_code
     except UserError as e:
         error_line(e)

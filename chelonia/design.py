@@ -26,7 +26,8 @@ from chelonia.arm import WALL_FOLD_DEG
 from chelonia.errors import DesignError
 from chelonia.params import param, parse_value, section_fields, validate_section
 from fins import family, mount
-from fins.outline import FinOutline
+from fins.library import FAMILY_CLAWS, MAX_SCALLOPS, family_fin, library_fin, outline_from_polygon
+from fins.outline import FinOutline, traced_polygon
 from hardware.links import link_pattern
 from chelonia import body
 from chelonia.body import body_plans, missing_features, part_bounds, sheet_sizes
@@ -65,6 +66,10 @@ class Arm:
 
     def __post_init__(self) -> None:
         validate_section(self, "arm")
+        if not -self.fin_down_deg <= self.fin_neutral_deg <= self.fin_up_deg:
+            raise DesignError(f"arm.fin_neutral_deg = {self.fin_neutral_deg:g}: must lie within the fin joint's "
+                              f"limits, in [-{self.fin_down_deg:g}, {self.fin_up_deg:g}] deg "
+                              f"(-arm.fin_down_deg to arm.fin_up_deg)")
 
 
 @dataclass(frozen=True)
@@ -72,14 +77,24 @@ class Fin:
     shape: str = param("caretta", "-", "fin outline", choices=FIN_SHAPES)
     span_ratio: float = param(0.5, "-", "fin span / body width (all fins scale with the body)", lo=0.2, hi=1.2)
     family: tuple = param((), "-", "smooth-family parameters (shape = family): "
-                          + ", ".join(family.NAMES), max_len=len(family.BOX))
+                          + ", ".join(family.NAMES), max_len=len(family.BOX),
+                          items=tuple((b.lo, b.hi) for b in family.BOX))
     outline: tuple = param((), "-", "traced outline (shape = traced): x0, y0, x1, y1, ... in spans "
                            "from the root", max_len=4000)
     pitch_deg: float = param(0.0, "deg", "fin plate turned about its span axis on its mount (0: the plate "
-                             "holds the fin joint's axis; + turns the leading edge forward)", lo=-60, hi=60)
+                             "holds the fin joint's axis; + turns the leading edge forward; the cut files build 0 only)",
+                             lo=-60, hi=60)
+    claws: int = param(0, "-", "claws on the leading edge (shape = family): the first n of the loggerhead's",
+                       lo=0, hi=len(FAMILY_CLAWS))
+    scallops: int = param(0, "-", "scallops along the trailing edge (shape = family), the loggerhead's depth "
+                          "over its scalloped stretch", lo=0, hi=MAX_SCALLOPS)
 
     def __post_init__(self) -> None:
         validate_section(self, "fin")
+        for name in ("claws", "scallops"):
+            if getattr(self, name) and self.shape != "family":
+                raise DesignError(f"fin.{name} = {getattr(self, name)}: only allowed with fin.shape = family "
+                                  f"(the library's fins carry their own)")
         object.__setattr__(self, "family", tuple(float(v) for v in self.family))
         object.__setattr__(self, "outline", tuple(float(v) for v in self.outline))
         if self.shape == "family":
@@ -184,6 +199,8 @@ SECTIONS: dict[str, type] = {
     "body": Body, "arm": Arm, "fin": Fin, "stack": StackSpec, "hinge": HingeSpec,
     "cut": CutSpec, "servo": ServoSpec, "payload": Payload,
 }
+# fields added after designs were tagged: left out of the canonical form and the files at their defaults
+LATER_FIELDS = (("fin", "claws"), ("fin", "scallops"))
 
 
 def _round(v: Any) -> Any:
@@ -218,9 +235,18 @@ class CrawlerDesign:
         """The parameters, section by section (no label, no parent)."""
         return {name: {k: v for k, v in dataclasses.asdict(getattr(self, name)).items()} for name in SECTIONS}
 
+    def lasting_spec(self) -> dict[str, dict[str, Any]]:
+        """The parameters rounded to 1e-6, without the fields added later while at their defaults: a
+        design that does not use them keeps its tag and its files read by earlier chelonia."""
+        spec = _round(self.spec_dict())
+        for section, name in LATER_FIELDS:
+            if spec[section][name] == getattr(SECTIONS[section](), name):
+                del spec[section][name]
+        return spec
+
     def canonical(self) -> str:
         """JSON, sorted keys, floats rounded to 1e-6: the same geometry gives the same text."""
-        return json.dumps(_round(self.spec_dict()), sort_keys=True, separators=(",", ":"))
+        return json.dumps(self.lasting_spec(), sort_keys=True, separators=(",", ":"))
 
     @property
     def tag(self) -> str:
@@ -235,7 +261,7 @@ class CrawlerDesign:
         return hashlib.sha256((text + str(SPEC_SCHEMA)).encode()).hexdigest()[:12]
 
     def to_json(self) -> dict[str, Any]:
-        return {"schema": SPEC_SCHEMA, "spec": _round(self.spec_dict()), "label": self.label,
+        return {"schema": SPEC_SCHEMA, "spec": self.lasting_spec(), "label": self.label,
                 "parent": self.parent}
 
     @classmethod
@@ -296,8 +322,9 @@ class CrawlerDesign:
             except ValueError:
                 meta, default = {n: (m, d) for n, m, d in section_fields(SECTIONS[section])}[name]
                 kind = {int: "an integer", float: "a number"}.get(type(default), "")
-                raise DesignError(f"{key} = {text!r}: must be {kind + ' ' if kind else ''}{meta.range_text()} "
-                                  f"({meta.unit})") from None
+                unit = f" ({meta.unit})" if meta.unit != "-" else ""
+                raise DesignError(f"{key} = {text!r}: must be {kind + ' ' if kind else ''}{meta.range_text()}"
+                                  f"{unit}") from None
         return CrawlerDesign.from_spec(spec, label=self.label, parent=self.parent)
 
     def with_fin(self, name_or_path: str | Path, **import_options: Any) -> "CrawlerDesign":
@@ -334,11 +361,8 @@ class CrawlerDesign:
         return self.fin.span_ratio * self.body.width_mm
 
     def fin_outline(self) -> FinOutline:
-        from fins.library import family_fin, library_fin, outline_from_polygon
-        from fins.outline import traced_polygon
-
         if self.fin.shape == "family":
-            return family_fin(self.fin.family, self.fin_span_mm)
+            return family_fin(self.fin.family, self.fin_span_mm, claws=self.fin.claws, scallops=self.fin.scallops)
         if self.fin.shape == "traced":
             return outline_from_polygon("traced", traced_polygon(self.fin.outline, self.fin_span_mm))
         return library_fin(self.fin.shape, self.fin_span_mm)
@@ -399,10 +423,10 @@ def _check_consistency(d: CrawlerDesign) -> None:
                           f"for body.width_mm = {b.width_mm:g}")
     thick = d.stack.thickness_mm + d.servo.horn_plate_mm
     if thick > RIVET_GRIP_MM:
-        raise DesignError(f"stack.rigid_mm = {d.stack.rigid_mm:g}: laminate {d.stack.thickness_mm:.2f} mm + "
+        most = (RIVET_GRIP_MM - d.servo.horn_plate_mm - 2 * d.stack.adhesive_mm - d.stack.flexible_mm) / 2
+        raise DesignError(f"stack.rigid_mm = {d.stack.rigid_mm:g}: laminate {d.stack.thickness_mm:g} mm + "
                           f"horn flange {d.servo.horn_plate_mm:g} mm exceed the {RIVET_GRIP_MM:g} mm grip "
-                          f"of the rivets; must be <= "
-                          f"{(RIVET_GRIP_MM - d.servo.horn_plate_mm - 2 * d.stack.adhesive_mm - d.stack.flexible_mm) / 2:.2f} mm")
+                          f"of the rivets; must be <= {at_most(most)} mm")
     p = planview.plan(d)
     inner = p.plate.buffer(-planview.EDGE_MM)
     servo = planview.servo_of(d)
@@ -456,6 +480,12 @@ def _check_consistency(d: CrawlerDesign) -> None:
             hint = f"; must be >= {apex_gap / 2 + body.TIE_HOLE_MM + 2 * h.min_ligament_mm:.1f} mm"
         raise DesignError(f"{name} = {shown}: {where} would not be cut whole (it needs "
                           f"{h.min_ligament_mm:g} mm of material around it){hint}")
+
+
+def at_most(bound: float) -> str:
+    """An upper limit as text, rounded down (at a micrometre) so that the shown value is allowed and a
+    refused value never looks allowed: 1.675 for 1.675, never 1.68."""
+    return f"{math.floor(bound * 1e6 + 1e-6) / 1e6:.6f}".rstrip("0").rstrip(".")
 
 
 # the parameter that places each kind of hole, named when a hole would not be cut whole
