@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
 from shapely.geometry import Polygon
 
 from learning.dem.geometry import Path, Pose, Turn, rotation_matrix, sheet
@@ -124,10 +123,6 @@ class PlacedStroke:
     sheet: np.ndarray  # (T, 3, 3) m, fin frame
     mesh: np.ndarray  # (T, 3, 3) m, at the path's start
     pose: Pose  # the fin frame at the path's start
-
-    @property
-    def surface(self) -> float:
-        return self.stroke.surface + self.dz
 
 
 def place_stroke(limb: Limb, outline: Polygon, spec: StrokeSpec, surface: float, max_edge: float) -> PlacedStroke:
