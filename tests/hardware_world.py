@@ -23,7 +23,7 @@ M = default_morphology()
 # fast motion for tests; the marker side makes the synthetic frames' pixels come out in cm
 # watchdog_s and latency_ms: long enough that the emulator on a machine busy with other tests answers in
 # time and the watchdog never trips (its own test sets 0.1)
-FAST = dict(step_s=0.004, ramp_s=0.001, ramp_deg=10.0, watchdog_s=3.0, latency_ms=200.0,
+FAST = dict(step_s=0.004, ramp_s=0.001, ramp_deg=10.0, watchdog_s=3.0, latency_ms=50.0,
             marker_side_cm=60.0 / PX_PER_CM)
 
 

@@ -197,7 +197,7 @@ def robot_home(emu, design_home, tmp_path):
     shutil.copytree(design_home[0], home)
     frame = tmp_path / "frame.png"
     cv2.imwrite(str(frame), synthetic_frame(START_PX))
-    (home / "robot.toml").write_text("step_s = 0.05\nramp_s = 0.005\nramp_deg = 10.0\nmarker_side_cm = 5.0\nwatchdog_s = 3.0\nlatency_ms = 200.0\n")
+    (home / "robot.toml").write_text("step_s = 0.05\nramp_s = 0.005\nramp_deg = 10.0\nmarker_side_cm = 5.0\nwatchdog_s = 3.0\nlatency_ms = 50.0\n")
     return home, design_home[1], frame
 
 
