@@ -7,9 +7,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,6 +17,7 @@ from chelonia.build_doc import build_md
 from chelonia.build_hardware import TEMPLATE_FILE
 from chelonia.design import CrawlerDesign
 from chelonia.errors import CheckError
+from chelonia.folders import replace_folder
 from chelonia.fold_files import fold_files
 from chelonia.load_check import check_loads
 from chelonia.morphology import mass_budget, morphology_of
@@ -148,25 +146,8 @@ def render(d: CrawlerDesign, home: Path, force: bool = False, body_unchanged_fro
         **summary,
     }
     files["design.json"] = (json.dumps(meta, indent=2, sort_keys=True) + "\n").encode("utf-8")
-    designs = home / "designs"
-    designs.mkdir(parents=True, exist_ok=True)
-    target = designs / d.tag
-    tmp = Path(tempfile.mkdtemp(prefix=f".{d.tag}-", dir=designs))
-    try:
-        for name, data in files.items():
-            path = tmp / name
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_bytes(data)
-        if target.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{d.tag}-old-", dir=designs))
-            os.replace(target, old / "x")
-            os.replace(tmp, target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, target)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    target = home / "designs" / d.tag
+    replace_folder(target, files)
     artifacts["design.json"] = hashlib.sha256(files["design.json"]).hexdigest()
     return Rendered(d.tag, target, artifacts, summary["checks"], summary["mass"], summary["cut_time_s"])
 

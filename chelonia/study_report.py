@@ -5,9 +5,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
@@ -15,6 +12,7 @@ from chelonia import studies
 from chelonia.designs import load_design, new_design
 from chelonia.errors import UserError
 from chelonia.fin_search import Study, best
+from chelonia.folders import replace_folder
 from chelonia.ledger import Ledger
 from chelonia.secondaries import SECONDARIES, pareto_front
 from chelonia.study_baselines import baseline, winner_on_fresh_seeds
@@ -134,21 +132,7 @@ def write_study(ledger: Ledger, study: dict[str, Any], cands: list[Candidate], f
         files.update({f"{WINNER_FOLDER}/{p}": data for p, data in design_files(ledger, won.tag).items()})
     folder = Path(folder)
     check_out(folder)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", dir=folder.parent))
-    try:
-        for name, data in files.items():
-            (tmp / name).parent.mkdir(parents=True, exist_ok=True)
-            (tmp / name).write_bytes(data)
-        if folder.exists():  # an earlier report: moved aside, replaced whole, then removed
-            aside = Path(tempfile.mkdtemp(prefix=f".{folder.name}-old-", dir=folder.parent))
-            os.replace(folder, aside / "report")
-            os.replace(tmp, folder)
-            shutil.rmtree(aside, ignore_errors=True)
-        else:
-            os.replace(tmp, folder)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    replace_folder(folder, files)
     return [folder / name for name in files if "/" not in name] + ([folder / WINNER_FOLDER] if won else [])
 
 
