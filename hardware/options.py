@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from hardware.profiles import PROFILES
+from hardware.servo import ADAPTER_LATENCY_MS
 
 JOINTS = ("fin_left", "fin_right", "base_left", "base_right")
 
@@ -61,7 +62,7 @@ class HardwareOptions:
     watchdog_s: float = 1.0  # torque off if the control loop is silent this long during motion
     max_temperature_c: int = 60
     bus_error_limit: int = 3  # consecutive bus errors that abort a trial
-    latency_ms: float = 16.0  # the USB adapter's latency timer (U2D2/FTDI default 16 ms): a status packet is awaited 2x this + 2 ms
+    latency_ms: float = ADAPTER_LATENCY_MS  # a status packet is awaited 2x this + 2 ms
     log_dir: str = ""  # trial log and frames; empty: no files
     dry_run: bool = False
 

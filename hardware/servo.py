@@ -18,6 +18,7 @@ from hardware.profiles import ServoProfile
 JOINTS = ("fin_left", "fin_right", "base_left", "base_right")
 DEFAULT_IDS = (1, 2, 3, 4)  # servo IDs in joint order
 BROADCAST_ID = 0xFE  # every servo on the bus; a broadcast WRITE gets no status packet (ROBOTIS e-Manual)
+ADAPTER_LATENCY_MS = 16.0  # the USB adapter's latency timer: 16 ms, the U2D2's (FTDI) default
 RETRIES = 2  # a lost or corrupted status packet is asked for again this many times before it is a fault
 
 
@@ -67,7 +68,7 @@ class JointMap:
 
 class ServoBus:
     def __init__(self, port: str, profile: ServoProfile, ids: tuple[int, ...] = DEFAULT_IDS, baud: int = 1_000_000,
-                 latency_ms: float = 16.0):
+                 latency_ms: float = ADAPTER_LATENCY_MS):
         if profile.protocol is None or profile.control is None:
             raise ValueError(f"servo profile {profile.name}: a PWM servo has no bus; use a Dynamixel profile")
         self.port_name = port
