@@ -15,12 +15,13 @@ QUICK = {"budget": 8, "sessions": 2, "iterations": 4, "rollouts": 8}
 
 
 def run(quick: bool = False, workers: int | None = None) -> dict:
-    from chelonia import fin_search, studies
+    from chelonia.jobs import codesign
+    from chelonia.store import studies
     from chelonia.design import CrawlerDesign
-    from chelonia.designs import new_design
-    from chelonia.ledger import Ledger
-    from chelonia.study_baselines import baseline, winner_on_fresh_seeds
-    from chelonia.study_report import markdown, study_json
+    from chelonia.jobs.designs import new_design
+    from chelonia.store.ledger import Ledger
+    from chelonia.jobs.study_baselines import baseline, winner_on_fresh_seeds
+    from chelonia.present.study_report import markdown, study_json
 
     budget = QUICK if quick else FULL
     workers = workers or 1  # one process: a pool per candidate costs more than it gains at this size
@@ -28,11 +29,11 @@ def run(quick: bool = False, workers: int | None = None) -> dict:
         home = Path(tmp)
         with Ledger(home) as led:
             tag = new_design(led, CrawlerDesign()).design.tag
-        study_id = fin_search.create_study(home, tag, ["sim:poppy"], "groups", "mean", budget["budget"],
+        study_id = codesign.create_study(home, tag, ["sim:poppy"], "groups", "mean", budget["budget"],
                                            budget["sessions"], budget["iterations"], budget["rollouts"], 0, [],
                                            "mass,laser,torque")
         t0 = time.perf_counter()
-        st = fin_search.Study(home, study_id, workers)
+        st = codesign.Study(home, study_id, workers)
         cands = st.continue_()
         study_s = time.perf_counter() - t0
         t0 = time.perf_counter()

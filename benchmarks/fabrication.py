@@ -16,13 +16,14 @@ from benchmarks.common import best_cpu_of, best_of, save, table
 
 
 def run(quick: bool = False) -> dict:
-    from chelonia.body import body_sheet, sheet_rules
+    from chelonia.model.body import body_sheet, sheet_rules
     from chelonia.design import CrawlerDesign
-    from chelonia.render import _render_sheets
+    from chelonia.fabricate.render import _render_sheets
     from fins.sheet import fin_sheet
-    from chelonia.fold import fold_model
-    from chelonia.fold_png import fold_png
-    from chelonia.plan import horn_spec_of
+    from chelonia.fabricate.fold_model import fold_model
+    from chelonia.fabricate.fold_picture import fold_png
+    from chelonia.model.morphology import morphology_of
+    from chelonia.model.plan import horn_spec_of
     from hardware.horns import build_horns, mesh_of, stl_bytes
     from hardware.printing import SETTINGS_TEXT, SLICER_ARGS, plate, print_minutes
     from laminate.export import render_sheet
@@ -46,7 +47,7 @@ def run(quick: bool = False) -> dict:
     horns = best_of(lambda: build_horns(spec), reps)
     both = best_of(lambda: _render_sheets(d), reps)
     hs = build_horns(spec)
-    frame = np.asarray(d.morphology().fin_frame, dtype=float).T
+    frame = np.asarray(morphology_of(d).fin_frame, dtype=float).T
     fold = best_of(lambda: fold_model(d, hs, frame), reps)
     model = fold_model(d, hs, frame)
     picture = best_of(lambda: fold_png(model, "bench"), reps)

@@ -14,7 +14,7 @@ from benchmarks.common import child_peak_mb, save, table
 
 
 def ledger_rates(n: int = 2000) -> list[dict]:
-    from chelonia.ledger import Ledger
+    from chelonia.store.ledger import Ledger
 
     theta = np.zeros((4, 10)).tolist()
     out = []

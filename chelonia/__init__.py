@@ -12,9 +12,10 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-__version__ = "0.1.0"
+from chelonia.version import __version__
+
 API = ("codesign", "compare", "evaluate", "learn", "relabel")  # and chelonia.design(...): the module chelonia.design is callable
-__all__ = ["__version__", "design", *API]
+__all__ = ["__version__", "codesign", "compare", "design", "evaluate", "learn", "relabel"]
 
 
 def __getattr__(name: str) -> Any:

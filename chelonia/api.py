@@ -16,16 +16,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Iterable
 
-from chelonia import fin_search
-from chelonia.cluster import connect as connect_cluster
-from chelonia.comparison import resolve
-from chelonia.design import CrawlerDesign
-from chelonia.designs import load_design, new_design, set_lineage
-from chelonia.home import writable_home
-from chelonia.ledger import Ledger
-from chelonia.loop import create_runs, evaluate as evaluate_run, learn as learn_runs
-from chelonia.report import default_out, group_rows, write_report
-from chelonia.study_report import study_json
+from chelonia.jobs.codesign import Study, create_study
+from chelonia.jobs.cluster import connect as connect_cluster
+from chelonia.present.comparison import resolve
+from chelonia.model.spec import CrawlerDesign
+from chelonia.jobs.designs import load_design, new_design, set_lineage
+from chelonia.store.home import writable_home
+from chelonia.store.ledger import Ledger
+from chelonia.jobs.loop import create_runs, evaluate as evaluate_run, learn as learn_runs
+from chelonia.present.report import default_out, group_rows, write_report
+from chelonia.present.study_report import study_json
 
 Target = CrawlerDesign | dict | str
 
@@ -88,10 +88,10 @@ def codesign(d: CrawlerDesign | str | None = None, env: str | list[str] = "sim:p
     Returns the study: its settings, candidates (params, tag, score, stderr, reason, runs, secondary)
     and the best (and its Pareto front when `pareto` names secondary objectives, e.g. "mass,torque")."""
     root = writable_home(home)
-    study_id = resume or fin_search.create_study(root, _tag(d), [env] if isinstance(env, str) else list(env),
+    study_id = resume or create_study(root, _tag(d), [env] if isinstance(env, str) else list(env),
                                                  algo, objective, budget, sessions, iterations, rollouts,
                                                  seed, list(vary or []), pareto)
-    st = fin_search.Study(root, study_id, workers, scheduler=scheduler)
+    st = Study(root, study_id, workers, scheduler=scheduler)
     return study_json(st.row, st.continue_())
 
 

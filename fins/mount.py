@@ -5,7 +5,7 @@ chord along y (+y is the leading edge), mm. The fin-mount plate of the body shee
 outline read these numbers, so a fin cut on its own sheet always matches the body it rivets to.
 
 The plate carries MAX_RIVETS holes on the span line; a fin uses the first n of them, n growing with
-the load the fin puts on its rivets (chelonia.loads decides n). The plate is the same for every fin,
+the load the fin puts on its rivets (chelonia.model.loads decides n). The plate is the same for every fin,
 so a new fin never needs a new body.
 """
 from __future__ import annotations

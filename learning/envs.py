@@ -1,5 +1,5 @@
 """The simulator's environments and `make`, the one way to get one (the application shell's registry,
-`chelonia.envs`, adds the robot).
+`chelonia.jobs.envs`, adds the robot).
 
     env = make("sim:poppy")            # or "sim:desert"
     out = env.rollout(q, rng)          # q (H, T, 4) joint targets, rad

@@ -71,7 +71,7 @@ def default_design():
 @pytest.fixture(scope="session")
 def default_files(default_design):
     """Every artifact of the default design, rendered once per test session."""
-    from chelonia.render import render_files
+    from chelonia.fabricate.render import render_files
 
     files, summary = render_files(default_design)
     return files, summary

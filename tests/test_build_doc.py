@@ -1,7 +1,7 @@
 """BUILD.md's laminate sections: the jig steps say which adhesive goes where and warn about the
 release pass; a fin-only BUILD.md lists only what must be made."""
 from chelonia.design import CrawlerDesign
-from chelonia.render import render_files
+from chelonia.fabricate.render import render_files
 
 
 def test_build_sheet_says_which_adhesive_goes_under_which_board_and_warns_about_the_pins(default_files):
@@ -41,7 +41,7 @@ def test_stock_sheets_too_small_for_one_sheet_give_several_each_with_its_files()
 
 
 def test_a_pwm_servo_build_sheet_names_channels_not_bus_ids_and_its_horn_fastener():
-    from chelonia.build_hardware import servo_bom
+    from chelonia.fabricate.build_hardware import servo_bom
 
     sg90 = CrawlerDesign().with_updates({"servo.profile": "sg90", "servo.horn_plate_mm": "4.3"})
     line = servo_bom(sg90)[0]

@@ -16,11 +16,12 @@ import pytest
 
 from optuna.distributions import IntDistribution
 
-from chelonia import fin_search, studies
+from chelonia.jobs import codesign
+from chelonia.store import studies
 from chelonia.errors import CheckError
-from chelonia.ledger import Ledger
-from chelonia.secondaries import pareto_front
-from chelonia.studies import Candidate
+from chelonia.store.ledger import Ledger
+from chelonia.jobs.secondaries import pareto_front
+from chelonia.store.studies import Candidate
 from tests.conftest import ROOT, run_cli
 from tests.inprocess import run_here
 
@@ -149,8 +150,8 @@ def test_a_candidate_whose_design_fails_a_check_is_recorded_with_the_message_and
             raise CheckError("cut: a ligament of 0.2 mm is narrower than hinge.min_ligament_mm 1.5")
         return real(ledger, design, **kw)
 
-    real = fin_search.new_design
-    monkeypatch.setattr(fin_search, "new_design", failing_second)
+    real = codesign.new_design
+    monkeypatch.setattr(codesign, "new_design", failing_second)
     code, out, err = run_here("codesign", tag, "--budget", "2", "--sessions", "1", "--iterations", "2",
                               "--rollouts", "4", "--seed", "3", "--json", home=home)
     assert code == 0, err
@@ -207,10 +208,10 @@ def test_resume_of_an_unknown_study_and_resume_with_settings_are_refused(start):
 
 def test_score_is_the_mean_over_sessions_with_its_standard_error_and_the_worst_medium():
     per_env = {"sim:poppy": [1.0, 3.0], "sim:desert": [0.0, 0.5, 1.0]}
-    mean, err = fin_search.score_of(per_env, "mean")
+    mean, err = codesign.score_of(per_env, "mean")
     assert mean == pytest.approx((2.0 + 0.5) / 2)
     assert err == pytest.approx(((1.0) ** 2 + (0.5 / 3**0.5) ** 2) ** 0.5 / 2)
-    assert fin_search.score_of(per_env, "worst") == pytest.approx((0.5, 0.5 / 3**0.5))
+    assert codesign.score_of(per_env, "worst") == pytest.approx((0.5, 0.5 / 3**0.5))
 
 
 def test_the_python_api_runs_a_study_and_a_finished_study_resumes_to_itself(start):
@@ -317,10 +318,10 @@ def test_claws_and_scallops_are_integer_choices_and_a_vary_narrows_them(start):
     copy, tag = start
     home = copy()
     with Ledger(home) as led:
-        spec = fin_search.study_spec(led, tag, ["sim:poppy"], "groups", "mean", 3, 1, 2, 4, 0,
+        spec = codesign.study_spec(led, tag, ["sim:poppy"], "groups", "mean", 3, 1, 2, 4, 0,
                                      ["fin.scallops=1:3"], None)
     assert spec["discrete"] == [["fin.claws", 0, 2], ["fin.scallops", 1, 3]] and spec["vary"] == []
-    dists = fin_search.distributions(fin_search.dimensions(spec))
+    dists = codesign.distributions(codesign.dimensions(spec))
     assert dists["fin.claws"] == IntDistribution(0, 2) and dists["fin.scallops"] == IntDistribution(1, 3)
 
 
@@ -332,12 +333,12 @@ def test_a_study_recorded_before_claws_were_searched_replays_with_its_own_box(st
     copy, tag = start
     home = copy()
     with Ledger(home) as led:
-        spec = fin_search.study_spec(led, tag, ["sim:poppy"], "groups", "mean", 2, 1, 2, 4, 4, [], None)
+        spec = codesign.study_spec(led, tag, ["sim:poppy"], "groups", "mean", 2, 1, 2, 4, 4, [], None)
         for key in ("discrete", "pareto"):
             del spec[key]
         studies.add_study(led, "cd-old", spec)
     done = chelonia.codesign(resume="cd-old", home=home)
-    assert all(set(c["params"]) == set(fin_search.FAMILY_KEYS) for c in done["candidates"])
+    assert all(set(c["params"]) == set(codesign.FAMILY_KEYS) for c in done["candidates"])
     assert essence(chelonia.codesign(resume="cd-old", home=home)) == essence(done)
 
 

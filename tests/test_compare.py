@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 import chelonia
-from chelonia import outcomes
-from chelonia.comparison import RunData, one_per_seed, resolve
+from chelonia.present import outcomes
+from chelonia.present.comparison import RunData, one_per_seed, resolve
 from chelonia.errors import UserError
-from chelonia.ledger import Ledger
-from chelonia.loop import evaluate
-from chelonia.report import markdown
+from chelonia.store.ledger import Ledger
+from chelonia.jobs.loop import evaluate
+from chelonia.present.report import markdown
 from tests.conftest import run_cli
 
 TINY = {"iterations": 2, "rollouts": 4}

@@ -5,6 +5,8 @@ import pytest
 
 from chelonia.design import CrawlerDesign
 from chelonia.errors import DesignError
+from chelonia.model.validate import validate
+from chelonia.model.morphology import morphology_of
 
 DEFAULT_TAG = "5254b11c39b6"  # the default design; changes only with the spec or its defaults
 
@@ -59,16 +61,43 @@ def test_diff_lists_changed_parameters():
 ])
 def test_inconsistent_parameters_name_the_field(sets, field):
     with pytest.raises(DesignError) as e:
-        CrawlerDesign().with_updates(sets)
+        validate(CrawlerDesign().with_updates(sets))
     assert str(e.value).startswith(field), str(e.value)
     assert "must be" in str(e.value) or "too small" in str(e.value)
+
+
+@pytest.mark.parametrize("sets,field", [
+    ({"hinge.width_mm": "0.2", "cut.kerf_mm": "0.1"}, "hinge.width_mm"),
+    ({"fin.span_ratio": "0.25"}, "fin.span_ratio"),
+    ({"stack.rigid_mm": "2.0", "hinge.width_mm": "3"}, "stack.rigid_mm"),
+    ({"body.tail_length_mm": "150"}, "body.tail_length_mm"),
+    ({"cut.margin_mm": "8", "cut.jig_hole_mm": "6"}, "cut.margin_mm"),
+    ({"servo.supply_v": "12"}, "servo.supply_v"),
+])
+def test_rules_that_need_no_geometry_refuse_the_design_on_construction(sets, field):
+    with pytest.raises(DesignError, match=f"^{field} = "):
+        CrawlerDesign().with_updates(sets)
+
+
+@pytest.mark.parametrize("sets", [{"arm.length_mm": "30"}, {"body.width_mm": "82"}, {"payload.bay_length_mm": "140"}])
+def test_rules_that_need_geometry_are_checked_by_validate_not_by_the_constructor(sets):
+    d = CrawlerDesign().with_updates(sets)  # cheap: no plan geometry
+    with pytest.raises(DesignError):
+        validate(d)
+    with pytest.raises(DesignError):
+        validate(d.with_label("relabelled"))  # the same geometry fails the same way
+
+
+def test_validate_returns_the_design_it_was_given_with_its_own_label():
+    a, b = CrawlerDesign(label="a"), CrawlerDesign(label="b")
+    assert validate(a) is a and validate(b) is b
 
 
 def test_a_wider_hinge_gap_gets_a_taller_front_wall_that_keeps_the_fin_servo_holes_whole():
     from shapely.geometry import Point
 
-    from chelonia.arm import arm_geometry
-    from chelonia.body import arm_plan
+    from chelonia.model.arm import arm_geometry
+    from chelonia.model.body import arm_plan
 
     walls = []
     for width in ("1.5", "5", "6"):
@@ -83,17 +112,17 @@ def test_a_wider_hinge_gap_gets_a_taller_front_wall_that_keeps_the_fin_servo_hol
 
 def test_collision_message_gives_the_shortest_working_arm():
     with pytest.raises(DesignError) as e:
-        CrawlerDesign().with_updates({"arm.length_mm": "30"})
+        validate(CrawlerDesign().with_updates({"arm.length_mm": "30"}))
     need = float(str(e.value).split(">= ")[1].split(" mm")[0])
-    CrawlerDesign().with_updates({"arm.length_mm": str(need)})  # accepted
+    validate(CrawlerDesign().with_updates({"arm.length_mm": str(need)}))  # accepted
     with pytest.raises(DesignError):
-        CrawlerDesign().with_updates({"arm.length_mm": str(need - 1)})
+        validate(CrawlerDesign().with_updates({"arm.length_mm": str(need - 1)}))
 
 
 def test_every_servo_profile_gives_a_design():
     for profile, arm in (("xl320", 60), ("ax12a", 110), ("sg90", 60)):
         d = CrawlerDesign().with_updates({"servo.profile": profile, "arm.length_mm": str(arm)})
-        m = d.morphology()
+        m = morphology_of(d)
         assert m.mass_kg > 0
 
 

@@ -39,7 +39,7 @@ def test_body_files_audit_clean_and_follow_the_conventions(default_files, name):
 
 
 def test_kerf_shrinks_holes_and_grows_the_release(default_design):
-    from chelonia.render import render_files
+    from chelonia.fabricate.render import render_files
 
     files0, _ = render_files(default_design.with_updates({"cut.kerf_mm": "0"}))
     files1, _ = render_files(default_design.with_updates({"cut.kerf_mm": "0.2"}))

@@ -10,11 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString
 
-from chelonia.body import fin_sheets
+from chelonia.model.body import fin_sheets
 from chelonia.design import CrawlerDesign
 from chelonia.errors import UserError
-from chelonia.load_check import check_loads
-from chelonia.morphology import morphology_of
+from chelonia.model.load_check import check_loads
+from chelonia.model.morphology import morphology_of
 from fins import family
 from fins.library import FAMILY_CLAWS, MAX_SCALLOPS, SPECIES, family_fin, family_scallops
 from fins.outline import validate_outline

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from shapely.geometry import Point
 
-from chelonia.body import fin_mount_plate, sheet_rules
+from chelonia.model.body import fin_mount_plate, sheet_rules
 from chelonia.design import CrawlerDesign
 from fins import family, mount
 from fins.library import LIBRARY, SPECIES, family_fin, library_fin

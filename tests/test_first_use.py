@@ -105,7 +105,7 @@ def test_a_design_keeps_its_first_label_and_parent_until_design_label_changes_th
 
 
 def test_the_ledger_keeps_a_designs_first_label_parent_and_creation_time(tmp_path):
-    from chelonia.ledger import Ledger
+    from chelonia.store.ledger import Ledger
 
     with Ledger(tmp_path) as ledger:
         ledger.add_design("abcdef123456", "b", "first", None, {}, "caretta", "/x", {})

@@ -12,13 +12,14 @@ from hypothesis import strategies as st
 
 from shapely.geometry import Polygon, box
 
-from chelonia.arm import arm_geometry
-from chelonia.body import arm_plan, body_parts
+from chelonia.model.arm import arm_geometry
+from chelonia.model.body import arm_plan, body_parts
 from chelonia.design import CrawlerDesign
-from chelonia.fold import fold_model
-from chelonia.fold import folded_laminate
-from chelonia.folding import fold_angle_deg, hinge_fold
-from chelonia.plan import horn_spec_of
+from chelonia.fabricate.fold_model import fold_model
+from chelonia.fabricate.fold_model import folded_laminate
+from chelonia.model.hinges import fold_angle_deg, hinge_fold
+from chelonia.model.plan import horn_spec_of
+from chelonia.model.morphology import morphology_of
 from hardware.horns import build_horns
 from hardware.links import link_pattern
 from laminate.geometry import polygons
@@ -29,7 +30,7 @@ VARIANTS = [{}, {"arm.width_mm": "32", "hinge.width_mm": "2.2"}, {"servo.profile
 
 
 def model_of(d):
-    return fold_model(d, build_horns(horn_spec_of(d)), np.asarray(d.morphology().fin_frame, dtype=float).T)
+    return fold_model(d, build_horns(horn_spec_of(d)), np.asarray(morphology_of(d).fin_frame, dtype=float).T)
 
 
 @pytest.fixture(scope="module", params=range(len(VARIANTS)))
@@ -83,7 +84,7 @@ def test_stl_files_reload_as_watertight_solids(default_files):
 
 def test_morphology_agrees_with_the_folded_robot(folded):
     d, model = folded
-    m, j = d.morphology(), model.joints
+    m, j = morphology_of(d), model.joints
     assert np.linalg.norm(np.asarray(m.shoulder_mm) - j.shoulder_mm) <= TOL_MM
     assert np.linalg.norm(np.asarray(m.shoulder_mm) + np.asarray(m.fin_joint_mm) - j.fin_joint_mm) <= TOL_MM
     # both fold the front wall by its hinge record (its own gap, not hinge.width_mm): the same place

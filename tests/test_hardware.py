@@ -161,8 +161,8 @@ def test_a_trial_measures_where_the_emulated_robot_went(emu, tmp_path):
 
 
 def test_a_learning_iteration_on_the_robot_with_faults(emu, tmp_path):
-    from chelonia.ledger import Ledger
-    from chelonia.loop import LedgerLog
+    from chelonia.store.ledger import Ledger
+    from chelonia.jobs.loop import LedgerLog
     from learning.runner import Runner, RunSpec
 
     env, world = robot(emu, tmp_path)

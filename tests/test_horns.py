@@ -15,8 +15,8 @@ from manifold3d import Manifold
 
 from chelonia.design import CrawlerDesign
 from chelonia.errors import DesignError
-from chelonia.plan import horn_spec_of
-from chelonia.prints import render_prints
+from chelonia.model.plan import horn_spec_of
+from chelonia.fabricate.prints import render_prints
 from hardware.horns import (JOINT_HAND, JOINTS, SEGMENTS, HornError, Holes, HornSpec, apothem_shortfall, build_horns,
                             counterbore_depth, coupon_allowances, fastener_holes, horn_solid, min_plate_mm)
 from hardware.links import link_pattern

@@ -12,7 +12,7 @@ import pytest
 from ezdxf import units
 from shapely.geometry import LineString, Polygon
 
-from chelonia.designs import parse_point
+from chelonia.jobs.designs import parse_point
 from chelonia.errors import UserError
 from fins import mount
 from fins.importer import OutlineError, import_outline

@@ -7,8 +7,8 @@ import pytest
 pytest.importorskip("dynamixel_sdk")
 pytest.importorskip("cv2")
 
-from chelonia.ledger import Ledger  # noqa: E402
-from chelonia.loop import LedgerLog  # noqa: E402
+from chelonia.store.ledger import Ledger  # noqa: E402
+from chelonia.jobs.loop import LedgerLog  # noqa: E402
 from learning.algos import ALGORITHMS  # noqa: E402
 from learning.runner import Runner, RunSpec  # noqa: E402
 from tests.test_hardware import emu, robot  # noqa: E402,F401  (emu is a fixture)

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from chelonia import cli, loop
+from chelonia import cli
+from chelonia.jobs import loop
 from tests.conftest import run_cli
 from tests.inprocess import run_here
 
@@ -57,7 +58,7 @@ def test_options_are_stored_with_the_run_and_shown(learned):
     (["--algo-config", "missing.toml"], "--algo-config missing.toml: cannot read it"),
 ])
 def test_bad_options_are_named(args, named):
-    from chelonia.cli import _algo_options
+    from chelonia.cli.learn import _algo_options
     from chelonia.errors import UserError
 
     opts = {"--algo": "groups", "--algo-set": [], "--algo-config": None, "--mode": None}
@@ -114,8 +115,8 @@ def test_an_exported_policy_plays_back_the_recorded_reward(learned, tmp_path):
 
 def test_export_and_play_refuse_bad_input(learned, tmp_path):
     from chelonia.errors import UserError
-    from chelonia.ledger import Ledger
-    from chelonia.policies import play, policy_document
+    from chelonia.store.ledger import Ledger
+    from chelonia.jobs.policies import play, policy_document
 
     home, _, run = learned
     bad = tmp_path / "bad.json"

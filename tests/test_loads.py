@@ -6,13 +6,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from chelonia.body import body_plans
-from chelonia.build_hardware import fastener_bom
+from chelonia.model.body import body_plans
+from chelonia.fabricate.build_hardware import fastener_bom
 from chelonia.design import CrawlerDesign
 from chelonia.errors import DesignError
-from chelonia.fasteners import FIN_RIVETS, fastenings, to_buy
-from chelonia.load_check import check_loads, load_report
-from chelonia.loads import (ALPHA_EDGEWISE_N_CM3, ALPHA_SWEEP_N_CM3, RIVET_FORCE_N, Loads, fin_rivets_needed,
+from chelonia.fabricate.fasteners import FIN_RIVETS, fastenings, to_buy
+from chelonia.model.load_check import check_loads, load_report
+from chelonia.model.loads import (ALPHA_EDGEWISE_N_CM3, ALPHA_SWEEP_N_CM3, RIVET_FORCE_N, Loads, fin_rivets_needed,
                             prying_tension)
 from fins import mount
 from fins.sheet import fin_pair_parts

@@ -1,4 +1,4 @@
-"""The study's outcome tables (chelonia/outcomes.py) on comparisons whose numbers are known, and the
+"""The study's outcome tables (chelonia/present/outcomes.py) on comparisons whose numbers are known, and the
 simulator's model version recorded with every run: a run of another model is neither resumed nor
 evaluated, and compare keeps it apart."""
 import json
@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from chelonia import outcomes
-from chelonia.comparison import Comparison, Group, RunData, resolve
+from chelonia.present import outcomes
+from chelonia.present.comparison import Comparison, Group, RunData, resolve
 from chelonia.design import CrawlerDesign
-from chelonia.ledger import Ledger
+from chelonia.store.ledger import Ledger
 from learning.sim.crawler import SIM_VERSION
 from tests.conftest import run_cli
 

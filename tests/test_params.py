@@ -5,9 +5,9 @@ import re
 import pytest
 
 from chelonia.design import SECTIONS, CrawlerDesign
-from chelonia.docs import parameter_rows
+from chelonia.model.parameter_docs import parameter_rows
 from chelonia.errors import DesignError
-from chelonia.params import section_fields
+from chelonia.model.params import section_fields
 
 NUMERIC = [(s, n, m) for s, cls in SECTIONS.items() for n, m, d in section_fields(cls)
            if isinstance(d, float) and (m.lo is not None or m.hi is not None)]

@@ -9,9 +9,10 @@ from hypothesis import strategies as st
 
 from chelonia.design import SECTIONS, CrawlerDesign
 from chelonia.errors import DesignError
-from chelonia.params import section_fields
-from chelonia.build_doc import laminate_steps
-from chelonia.render import _render_sheets
+from chelonia.model.validate import validate
+from chelonia.model.params import section_fields
+from chelonia.fabricate.build_doc import laminate_steps
+from chelonia.fabricate.render import _render_sheets
 from fins import mount
 from laminate.features import DUST_MM2
 from laminate.fold import fold_collision
@@ -79,7 +80,7 @@ def accepted_or_design_error(assign):
         w, h = stock.split("x")
         assign |= {"cut.stock_width_mm": w, "cut.stock_height_mm": h}
     try:
-        d = CrawlerDesign().with_updates({k: str(v) for k, v in assign.items()})
+        d = validate(CrawlerDesign().with_updates({k: str(v) for k, v in assign.items()}))
     except DesignError:
         return None
     return d
@@ -187,5 +188,5 @@ def test_the_reported_defects_are_fixed():
 
 
 def test_a_fin_on_more_rivets_has_them_in_its_files_and_the_plate_has_room_for_them():
-    """A fin whose load needs the most rivets (chelonia.load_check): its steps' holes are all cut."""
+    """A fin whose load needs the most rivets (chelonia.model.load_check): its steps' holes are all cut."""
     assert_all_checks_pass(CrawlerDesign().with_fin("rectangle"), mount.MAX_RIVETS)

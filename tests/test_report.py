@@ -12,15 +12,16 @@ import pytest
 from rich.console import Console
 from scipy import stats
 
-from chelonia import plots, synergies
-from chelonia.comparison import Comparison, Group, RunData, resolve
-from chelonia.crawl import crawl_svg, limbs, simulate_crawl
-from chelonia.demo import run_demo
+from chelonia.present import plots, synergies
+from chelonia.present.comparison import Comparison, Group, RunData, resolve
+from chelonia.present.crawl import crawl_svg, limbs, simulate_crawl
+from chelonia.cli.demo_study import run_demo
 from chelonia.design import CrawlerDesign
-from chelonia.ledger import Ledger
-from chelonia.progress import RunProgress
-from chelonia.report import design_pictures
-from chelonia.synergies import synergies_of
+from chelonia.store.ledger import Ledger
+from chelonia.cli.progress import RunProgress
+from chelonia.present.report import design_pictures
+from chelonia.present.synergies import synergies_of
+from chelonia.model.morphology import morphology_of
 from tests.browser import check_page
 from tests.conftest import require_tool
 
@@ -161,7 +162,7 @@ def test_confidence_interval_is_students_t():
 
 
 def test_limbs_are_rigid_and_mirror_images():
-    m = CrawlerDesign().morphology()
+    m = morphology_of(CrawlerDesign())
     rng = np.random.default_rng(1)
     lo, hi = np.array(m.limits_rad).T
     q = rng.uniform(lo, hi, size=(30, 4))
@@ -177,7 +178,7 @@ def test_limbs_are_rigid_and_mirror_images():
 
 def test_the_crawl_animation_follows_the_simulated_body_path():
     d = CrawlerDesign()
-    m = d.morphology()
+    m = morphology_of(d)
     crawl = simulate_crawl(m, "sim:poppy", plots.policy_of(d), np.full((4, 10), 0.05), "test")
     assert crawl.path.shape[1] == 3 and np.allclose(crawl.path[0], 0) and len(crawl.q) == len(crawl.path)
     assert crawl.reward_cm == pytest.approx(crawl.path[-1, 0] - crawl.path[0, 0])

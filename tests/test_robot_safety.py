@@ -15,8 +15,8 @@ import pytest
 pytest.importorskip("dynamixel_sdk")
 pytest.importorskip("cv2")
 
-from chelonia.ledger import Ledger  # noqa: E402
-from chelonia.loop import LedgerLog, create_runs, execute_run  # noqa: E402
+from chelonia.store.ledger import Ledger  # noqa: E402
+from chelonia.jobs.loop import LedgerLog, create_runs, execute_run  # noqa: E402
 from hardware.camera import synthetic_frame  # noqa: E402
 from hardware.emulator import ServoEmulator  # noqa: E402
 from hardware.options import read_robot_file  # noqa: E402

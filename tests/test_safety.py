@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 
 from chelonia.errors import UserError
-from chelonia.ledger import LEASE_S, LeaseLost, Ledger, RunBusy
-from chelonia.loop import check_count, create_runs, status_of
-from chelonia.owner import Heartbeat
+from chelonia.store.ledger import LEASE_S, LeaseLost, Ledger, RunBusy
+from chelonia.jobs.loop import check_count, create_runs, status_of
+from chelonia.store.owner import Heartbeat
 from learning.envs import Rollouts
 from learning.runner import MemoryLog, Runner, RunSpec, rollout_each
 from learning.sim.morphology import default_morphology
@@ -303,7 +303,9 @@ def test_a_read_only_home_still_lists_and_shows(with_design):
 
 
 def test_a_home_that_cannot_be_written_is_read_without_writing(with_design, monkeypatch, capsys):
-    from chelonia import cli, home as home_mod, ledger as ledger_mod
+    from chelonia import cli
+    from chelonia.cli import common
+    from chelonia.store import home as home_mod, ledger as ledger_mod
 
     home, tag = with_design
     run_cli("learn", tag, *FAST, home=home, check=True)
@@ -320,7 +322,7 @@ def test_a_home_that_cannot_be_written_is_read_without_writing(with_design, monk
         return connect(target, *args, **kw)
 
     monkeypatch.setattr(home_mod, "writable_home", unwritable)
-    monkeypatch.setattr(cli, "writable_home", unwritable)
+    monkeypatch.setattr(common, "writable_home", unwritable)
     monkeypatch.setattr(ledger_mod.sqlite3, "connect", no_shm)
     for args in (["runs", "--json"], ["design", "list", "--json"], ["design", "show", tag, "--json"]):
         assert cli.run(["--home", str(home), *args]) == 0, capsys.readouterr().err
@@ -331,7 +333,7 @@ def test_a_home_that_cannot_be_written_is_read_without_writing(with_design, monk
 
 
 def test_three_processes_opening_a_new_home_at_once(tmp_path):
-    code = ("import sys, time\nfrom pathlib import Path\nfrom chelonia.ledger import Ledger\n"
+    code = ("import sys, time\nfrom pathlib import Path\nfrom chelonia.store.ledger import Ledger\n"
             "go = Path(sys.argv[2])\nwhile not go.exists(): time.sleep(0.001)\n"
             "led = Ledger(Path(sys.argv[1]))\nled.add_run(sys.argv[3], 't', 'sim:poppy', 'groups', {}, 0, 1, 2)\n")
     for round_ in range(4):

@@ -11,6 +11,7 @@ from learning.sim.crawler import Crawler, QVError, SimConfig
 from learning.sim.media import medium
 from learning.sim.morphology import Morphology, default_morphology
 from learning.sim.rft import GENERIC, POPPY_CP, POPPY_LP, alpha, plate_force
+from chelonia.model.morphology import morphology_of
 
 M = default_morphology()
 FN = M.neutral_rad[0]
@@ -135,7 +136,7 @@ def test_fin_shape_changes_the_reward():
 
     rewards = {}
     for fin in ("caretta", "rectangle", "natator", "ellipse"):
-        m = design.CrawlerDesign().with_fin(fin).morphology()
+        m = morphology_of(design.CrawlerDesign().with_fin(fin))
         rewards[fin] = sim(gait(np.pi), morph=m).reward[0]
     vals = np.array(list(rewards.values()))
     assert np.all(vals > 0)
@@ -146,8 +147,8 @@ def test_a_pitched_fin_sweeps_differently_and_zero_pitch_is_the_paddle():
     import chelonia.design as design
 
     d = design.CrawlerDesign()
-    assert d.with_updates({"fin.pitch_deg": "0"}).morphology() == d.morphology()
-    m30 = d.with_updates({"fin.pitch_deg": "30"}).morphology()
+    assert morphology_of(d.with_updates({"fin.pitch_deg": "0"})) == morphology_of(d)
+    m30 = morphology_of(d.with_updates({"fin.pitch_deg": "30"}))
     frame = np.asarray(m30.fin_frame).T
     assert frame[:, 2] @ frame[:, 1] == pytest.approx(0.0, abs=1e-12)  # still a rotation
     assert np.degrees(np.arccos(-frame[0, 2])) == pytest.approx(30.0)  # the normal tilted 30 deg from -x
@@ -226,7 +227,7 @@ def test_make_builds_the_sim_environments_with_overrides():
 def test_the_default_morphology_is_that_of_the_default_design():
     from chelonia.design import CrawlerDesign
 
-    got = json.loads(json.dumps(CrawlerDesign().morphology().to_json()))
+    got = json.loads(json.dumps(morphology_of(CrawlerDesign()).to_json()))
     assert got == json.loads(json.dumps(default_morphology().to_json()))
     assert Morphology.from_json(default_morphology().to_json()) == default_morphology()
 

@@ -1,0 +1,139 @@
+"""The chelonia command line (typer + rich): the commands by verb (one module each), and `run`, which
+turns every failure into one line and an exit code. Every command has --json."""
+from __future__ import annotations
+
+import signal
+import sqlite3
+import sys
+import threading
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+try:  # typer >= 0.20 carries its own copy of click
+    from typer._click.exceptions import ClickException
+except ImportError:
+    from click.exceptions import ClickException
+
+from chelonia.cli import codesign, compare, demo, design, evaluate, hardware, learn
+from chelonia.cli.common import STATE
+from chelonia.cli.output import console, error_line
+from chelonia.errors import Stopped, UserError
+from chelonia.version import __version__
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Design, fabricate and teach laminate crawling robots inspired by sea turtles.")
+design_app = typer.Typer(no_args_is_help=True, help="Generate and inspect tagged designs.")
+fin_app = typer.Typer(no_args_is_help=True, help="The fin library.")
+hardware_app = typer.Typer(no_args_is_help=True, help="The real robot: servos and camera.")
+policy_app = typer.Typer(no_args_is_help=True, help="Learned policies as files.")
+app.add_typer(design_app, name="design")
+app.add_typer(fin_app, name="fin")
+app.add_typer(hardware_app, name="hardware")
+app.add_typer(policy_app, name="policy")
+design_app.command("new")(design.design_new)
+design_app.command("label")(design.design_label)
+design_app.command("list")(design.design_list)
+design_app.command("show")(design.design_show)
+design_app.command("diff")(design.design_diff)
+design_app.command("params")(design.design_params)
+fin_app.command("list")(design.fin_list)
+app.command("learn")(learn.learn_cmd)
+app.command("runs")(learn.runs_cmd)
+app.command("codesign")(codesign.codesign_cmd)
+app.command("studies")(codesign.studies_cmd)
+app.command("eval")(evaluate.eval_cmd)
+policy_app.command("export")(evaluate.policy_export)
+app.command("play")(evaluate.play_cmd)
+app.command("compare")(compare.compare_cmd)
+app.command("demo")(demo.demo_cmd)
+hardware_app.command("check")(hardware.hardware_check)
+
+
+def _print_version(wanted: bool) -> None:
+    if wanted:
+        console.print(f"chelonia {__version__}", highlight=False)
+        raise typer.Exit()
+
+
+@app.callback()
+def _global(home: Optional[Path] = typer.Option(None, "--home", help="home folder (default $CHELONIA_HOME or ./outputs)"),
+            version: bool = typer.Option(False, "--version", is_eager=True, callback=_print_version,
+                                         help="print the version and exit")) -> None:
+    STATE["home"] = home
+
+
+STOPPED_BY: list[int] = []  # the stop signal this process received, if any
+
+
+def _stop_on_signal(signum: int, frame) -> None:
+    STOPPED_BY.append(signum)
+    raise Stopped(signum)
+
+
+def _install_stop_signals() -> None:
+    """SIGTERM and SIGHUP stop a command as Ctrl-C does (the run is recorded as interrupted, the robot
+    goes limp); a signal that is ignored (SIGHUP under nohup) stays ignored."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(sig) is not signal.SIG_IGN:
+            signal.signal(sig, _stop_on_signal)
+
+
+def _not_utf8(args: list[str]) -> str | None:
+    for a in args:
+        try:
+            a.encode("utf-8")
+        except UnicodeEncodeError:
+            return a.encode("utf-8", "backslashreplace").decode("utf-8")
+    return None
+
+
+def run(args: list[str]) -> int:
+    """The command line on `args`: the exit code; every failure one line on stderr, never a traceback."""
+    _install_stop_signals()
+    try:
+        bad = _not_utf8(args)
+        if bad is not None:
+            raise UserError(f"argument {bad!r} is not valid UTF-8 text")
+        code = app(args=args, standalone_mode=False, prog_name="chelonia")
+        if code == 130 and STOPPED_BY:  # typer turns every KeyboardInterrupt into 130
+            return 128 + STOPPED_BY[-1]
+        return code if isinstance(code, int) else 0
+    except ClickException as e:
+        if type(e).__name__ != "NoArgsIsHelpError":  # that one has printed the help already
+            from chelonia.cli.option_errors import unreadable_value_line
+
+            error_line(unreadable_value_line(e, args) or e.format_message())
+        return e.exit_code
+    except UserError as e:
+        error_line(e)
+        return 2
+    except Stopped as e:
+        error_line(e)
+        return e.exit_code
+    except (KeyboardInterrupt, typer.Abort):
+        error_line("interrupted")
+        return 130
+    except sqlite3.DatabaseError as e:
+        error_line(f"ledger: {e}")
+        return 2
+    except OSError as e:
+        where = f"{e.filename}: " if e.filename else ""
+        error_line(f"{where}{e.strerror or e}")
+        return 2
+
+
+def main() -> None:
+    code = run(sys.argv[1:])
+    try:
+        sys.stdout.flush()
+    except OSError:  # a closed pipe (`chelonia runs | head`)
+        pass
+    sys.exit(code)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,127 @@
+"""`chelonia codesign` and `chelonia studies`: co-design studies of fin and gait, and their pages."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from chelonia.cli.common import home_to_write, JSON, compact_table, id_column, read_ledger
+from chelonia.cli.output import console, err_console, print_json
+from chelonia.errors import UserError
+from chelonia.store.ledger import Ledger
+
+
+def codesign_cmd(
+    tag: Optional[str] = typer.Argument(None, help="the design to start from (tag or unique prefix)"),
+    env: list[str] = typer.Option([], "--env", help="simulated medium, repeatable (default sim:poppy)"),
+    objective: str = typer.Option("mean", "--objective", help="over several --env: mean | worst"),
+    budget: int = typer.Option(40, "--budget", help="candidates to propose"),
+    algo: str = typer.Option("groups", "--algo", help="the inner learner: groups | power | cma | random"),
+    iterations: int = typer.Option(10, "--iterations"),
+    rollouts: int = typer.Option(20, "--rollouts", help="rollouts per iteration (plus one of the mean policy)"),
+    sessions: int = typer.Option(3, "--sessions", help="sessions per candidate and medium, seeds seed .. seed+N-1"),
+    seed: int = typer.Option(0, "--seed", help="seeds the optimiser and the sessions"),
+    vary: list[str] = typer.Option([], "--vary", help="also search a number field, e.g. fin.span_ratio=0.6:1.0, "
+                                   "or narrow a count, e.g. fin.scallops=0:4"),
+    pareto: Optional[str] = typer.Option(None, "--pareto", help="secondary objectives of the Pareto front, some of "
+                                         "mass,laser,torque"),
+    workers: int = typer.Option(1, "--workers", help="local worker processes"),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:port)"),
+    resume: Optional[str] = typer.Option(None, "--resume", help="continue an interrupted study"),
+    json_out: bool = JSON,
+) -> None:
+    """Co-design fin and gait: propose fins of the smooth family with their claws and scallops, learn each
+    one's gait, keep the best."""
+    from chelonia.cli.output import interactive
+    from chelonia.cli.progress import run_progress
+    from chelonia.jobs import codesign
+    from chelonia.jobs.cluster import connect as connect_cluster
+    from chelonia.jobs.loop import check_count
+    from chelonia.present.study_report import markdown, score_text, study_json
+    from chelonia.store import studies
+
+    check_count("--workers", workers)
+    home = home_to_write()
+    if resume:
+        if tag or env or vary or pareto is not None:
+            raise UserError("--resume continues a study with its own settings; drop TAG, --env, --vary and --pareto")
+        with Ledger(home) as led:
+            study_id = studies.study(led, resume)["id"]
+    elif not tag:
+        raise UserError("codesign: name the design TAG to start from (see `chelonia design list`) or --resume STUDY")
+    if scheduler:  # the cluster answers before a study is recorded; each candidate's runs connect again
+        connect_cluster(scheduler).close()
+    if not resume:
+        study_id = codesign.create_study(home, tag, env or ["sim:poppy"], algo, objective, budget, sessions,
+                                           iterations, rollouts, seed, vary, pareto)
+    shown = interactive(json_out)
+    if shown:
+        err_console.print(f"study {study_id}", highlight=False)
+
+    def announce(c) -> None:
+        if shown:
+            err_console.print(f"candidate {c.n}: {c.tag or '-'} {score_text(c.score, c.stderr)}"
+                              + (f" infeasible: {c.reason}" if c.reason else ""), highlight=False, soft_wrap=True)
+
+    st = codesign.Study(home, study_id, workers, display=lambda ids: run_progress(home, ids, json_out, "codesign"),
+                          on_candidate=announce, scheduler=scheduler)
+    try:
+        cands = st.continue_()
+    except KeyboardInterrupt as e:
+        err_console.print(f"{str(e) or 'interrupted'}; resume with: chelonia codesign --resume {study_id}",
+                          highlight=False)
+        raise typer.Exit(getattr(e, "exit_code", 130))
+    if json_out:
+        print_json(study_json(st.row, cands))
+    else:
+        console.print(markdown(st.row, cands), highlight=False, markup=False)
+
+
+def studies_cmd(study: Optional[str] = typer.Argument(None, help="a study: its candidates"),
+                out: Optional[Path] = typer.Option(None, "--out", help="with STUDY: learn fins A-D and the winner "
+                                                   "on fresh seeds (once), then write the report into this folder"),
+                workers: int = typer.Option(1, "--workers", help="with --out: local worker processes"),
+                json_out: bool = JSON) -> None:
+    """Co-design studies in the ledger, or one study's candidates."""
+    from chelonia.cli.progress import run_progress
+    from chelonia.jobs.loop import check_count
+    from chelonia.present.study_report import markdown, study_json, write_report
+    from chelonia.store import studies
+
+    check_count("--workers", workers)
+    if out is not None:
+        if not study:
+            raise UserError("--out: name the STUDY to write")
+        home = home_to_write()
+        with Ledger(home) as led:
+            study_id = studies.study(led, study)["id"]
+        report = write_report(home, study_id, out, workers,
+                              display=lambda ids: run_progress(home, ids, json_out, "report"))
+        if json_out:
+            print_json(report)
+        else:
+            with Ledger(home) as led:
+                row, cands = studies.study(led, study_id), studies.candidates(led, study_id)
+            console.print(markdown(row, cands, report["baseline"], report["fresh"]), highlight=False, markup=False)
+            console.print(f"report: {out}", highlight=False)
+        return
+    with read_ledger() as led:
+        rows = [studies.study(led, study)] if study else studies.studies(led)
+        cands = {r["id"]: studies.candidates(led, r["id"]) for r in rows}
+    shown = [study_json(r, cands[r["id"]]) for r in rows]
+    if study:
+        if json_out:
+            print_json(shown[0])
+        else:
+            console.print(markdown(rows[0], cands[rows[0]["id"]]), highlight=False, markup=False)
+        return
+    if json_out:
+        print_json([{k: s[k] for k in ("study", "spec", "done", "status", "best")} for s in shown])
+        return
+    t = compact_table(id_column("study", [s["study"] for s in shown]), "from", "media", "candidates", "status", "best cm")
+    for s in shown:
+        b = s["best"]
+        t.add_row(s["study"], s["spec"]["tag"], " ".join(s["spec"]["envs"]), f"{s['done']}/{s['spec']['budget']}",
+                  s["status"], f"{b['score']:.2f} ± {b['stderr']:.2f}" if b else "-")
+    console.print(t)

@@ -1,0 +1,105 @@
+"""GrouPS's synergy weights W, noise precisions tau and relevances alpha, read from the learner state
+stored with each iteration, and their plot. Reads a state with explicit W / tau / alpha entries, or
+derives them from the posterior's parameters (E[W] = Omega, E[tau] = shape / rate, E[alpha] = shape /
+rate); anything else yields None and the report says the state holds no synergies."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from chelonia.present.comparison import Comparison, Group
+from chelonia.present.plots import MARKERS, best_run, colours, log_scale, plt, png_bytes
+from learning.sim.morphology import JOINTS
+
+STYLES_BY_GROUP = ("-", "--")  # action group 0 solid, group 1 dashed
+
+
+@dataclass(frozen=True)
+class Synergies:
+    W: np.ndarray  # (joints, latent) factor loadings
+    tau: np.ndarray  # (action groups,) noise precision
+    alpha: np.ndarray  # (action groups, latent) relevance of each latent dimension
+
+
+def _array(value: Any) -> np.ndarray | None:
+    if isinstance(value, dict) and "data" in value:
+        return np.asarray(value["data"], dtype=float).reshape(value.get("shape", [-1]))
+    if isinstance(value, (list, tuple, int, float)):
+        return np.asarray(value, dtype=float)
+    return None
+
+
+def _expectation(state: dict[str, Any], name: str) -> np.ndarray | None:
+    direct = _array(state.get(name))
+    if direct is not None:
+        return direct
+    shape, rate = _array(state.get(f"{name}_shape")), _array(state.get(f"{name}_rate"))
+    return shape / rate if shape is not None and rate is not None and shape.shape == rate.shape else None
+
+
+def synergies_of(state: dict[str, Any] | None) -> Synergies | None:
+    if not isinstance(state, dict):
+        return None
+    for nested in ("synergies", "posterior"):
+        if isinstance(state.get(nested), dict):
+            found = synergies_of(state[nested])
+            if found is not None:
+                return found
+    W = _array(state.get("W")) if "W" in state else _array(state.get("Omega"))
+    tau, alpha = _expectation(state, "tau"), _expectation(state, "alpha")
+    if W is None or W.ndim != 2 or tau is None or alpha is None:
+        return None
+    return Synergies(W, np.atleast_1d(tau), np.atleast_2d(alpha))
+
+
+def groups_with_synergies(c: Comparison) -> list[tuple[int, Group, list[Synergies]]]:
+    """The first GrouPS group of each design whose best session stores synergies at every iteration."""
+    out, seen = [], set()
+    for i, g in enumerate(c.groups):
+        history = [synergies_of(s) for s in best_run(g).states]
+        if g.algo == "groups" and g.tag not in seen and history and all(h is not None for h in history):
+            seen.add(g.tag)
+            out.append((i, g, history))
+    return out
+
+
+def plot_synergies(c: Comparison) -> bytes | None:
+    """Per design (its first GrouPS group, best session): W after the last iteration; and tau and
+    alpha over the iterations, every design in its colour."""
+    rows = groups_with_synergies(c)
+    if not rows:
+        return None
+    col = colours(c)
+    fig = plt.figure(figsize=(max(10.0, 3.0 * len(rows)), 7.2), layout="constrained")
+    top, bottom = fig.subfigures(2, 1, height_ratios=[1.0, 1.1])
+    heat = top.subplots(1, len(rows), squeeze=False)[0]
+    ax_t, ax_a = bottom.subplots(1, 2)
+    lim = max(float(np.max(np.abs(h[-1].W))) for _, _, h in rows) or 1.0
+    for ax, (i, g, history) in zip(heat, rows):
+        W = history[-1].W
+        im = ax.imshow(W, cmap="RdBu_r", vmin=-lim, vmax=lim, aspect="auto")
+        ax.set_yticks(range(W.shape[0]), list(JOINTS[:W.shape[0]]) if W.shape[0] <= len(JOINTS) else None, fontsize=7)
+        ax.set_xticks(range(W.shape[1]), [f"z{k + 1}" for k in range(W.shape[1])], fontsize=7)
+        ax.set_title(f"W — {c.label(g)}", fontsize=7, color=col[g.tag])
+        k = np.arange(len(history)) + 1
+        tau, alpha = np.array([h.tau for h in history]), np.array([h.alpha for h in history])
+        for m in range(tau.shape[1]):
+            ax_t.plot(k, tau[:, m], ls=STYLES_BY_GROUP[m % 2], marker="o", ms=3, color=col[g.tag],
+                      label=f"{c.label(g)}, group {m}")
+        for m in range(alpha.shape[1]):
+            for d in range(alpha.shape[2]):
+                first = i == rows[0][0]  # one design's entries explain the styles and markers
+                ax_a.plot(k, alpha[:, m, d], ls=STYLES_BY_GROUP[m % 2], marker=MARKERS[d % len(MARKERS)], ms=3,
+                          color=col[g.tag], lw=1.0, label=f"{c.label(g)}, group {m}, z{d + 1}" if first else None)
+    top.colorbar(im, ax=list(heat), fraction=0.03)
+    top.suptitle("GrouPS synergy weights W after the last iteration (joints x latent dimensions)", fontsize=9)
+    ax_t.set(xlabel="iteration", title="τ, noise precision (solid: group 0, dashed: group 1)")
+    ax_a.set(xlabel="iteration", title="α, relevance of each latent dimension (large = pruned)")
+    ax_t.legend(fontsize=6)
+    ax_a.legend(fontsize=6, ncol=2)
+    for ax in (ax_t, ax_a):
+        log_scale(ax)
+        ax.grid(alpha=0.3)
+    return png_bytes(fig)
