@@ -14,7 +14,7 @@ from __future__ import annotations
 import io
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from manifold3d import CrossSection, Error, Manifold, OpType
@@ -22,14 +22,17 @@ from shapely.geometry import Point, Polygon
 from shapely.geometry.polygon import orient
 
 from hardware.links import RIVET_MM, LinkPattern, link_pattern
+
+if TYPE_CHECKING:
+    import trimesh
 from hardware.profiles import ServoProfile
+from learning.protocol import JOINTS
 
 SEGMENTS = 48  # facets per hole
-MIN_WALL_MM = 1.2  # FDM practice (hardware.md)
+MIN_WALL_MM = 1.2  # FDM practice: three 0.4 mm perimeters (docs/references.md#hardware)
 HEAD_CLEARANCE_MM = 0.0  # counterbores as deep as the head is high: the head ends flush with the link face
 SPLINE_ENGAGEMENT_MM = 1.5  # least spline socket depth: half of a micro servo's ~3 mm output spline
 PLA_G_CM3 = 1.24
-JOINTS = ("fin_left", "fin_right", "base_left", "base_right")
 # A link's holes are drawn on the laminate's face that meets the horn seen from the other side: a
 # left joint takes the mirrored (right-hand) link pattern; the fold model checks every pin lands in
 # its hole (tests/test_fold.py).
@@ -239,7 +242,7 @@ class HornSet:
                 for p in self.parts for name, ok, detail in p.checks]
 
 
-def mesh_of(solid: Manifold) -> "trimesh.Trimesh":  # noqa: F821
+def mesh_of(solid: Manifold) -> trimesh.Trimesh:
     import trimesh  # half a second to import: only where a mesh is made
 
     m = solid.to_mesh()
@@ -247,7 +250,7 @@ def mesh_of(solid: Manifold) -> "trimesh.Trimesh":  # noqa: F821
                            process=False)
 
 
-def stl_bytes(mesh: "trimesh.Trimesh") -> bytes:  # noqa: F821
+def stl_bytes(mesh: trimesh.Trimesh) -> bytes:
     buf = io.BytesIO()
     mesh.export(buf, file_type="stl")
     return buf.getvalue()

@@ -27,8 +27,8 @@ from typing import Any
 
 from hardware.profiles import PROFILES
 from hardware.servo import ADAPTER_LATENCY_MS
+from learning.protocol import JOINTS
 
-JOINTS = ("fin_left", "fin_right", "base_left", "base_right")
 
 # the baud rates the Dynamixel SDK's port handler accepts (dynamixel_sdk.PortHandler.getCFlagBaud)
 BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600, 1000000, 1152000,

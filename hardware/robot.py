@@ -1,7 +1,7 @@
 """The robot as an environment: for each rollout reset, ramp to the first pose, run the trajectory
 on the servos, measure the distance with the camera, report the trial, log.
 
-Safety (hardware.md): every command is clipped to the joint limits in software and the same
+Safety (docs/references.md#hardware): every command is clipped to the joint limits in software and the same
 limits are written to the servos' EEPROM; changes per step are rate-limited; the first pose is
 reached by a slow ramp; a watchdog drops torque when the control loop stalls; torque goes off after
 each trial, at interpreter exit and at once on SIGINT, SIGTERM and SIGHUP (a signal ignored when the
@@ -35,7 +35,8 @@ from hardware.profiles import profile as servo_profile
 from hardware.reset import Reset, make_reset
 from hardware.servo import BusError, JointMap, ServoBus, ServoFault, ramp
 from learning.protocol import Rollouts, command_path
-from learning.sim.morphology import JOINTS, Morphology
+from learning.protocol import JOINTS
+from learning.sim.morphology import Morphology
 
 STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name))
 EXTRA_HINT = "pip install 'chelonia[hardware]'"

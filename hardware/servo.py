@@ -15,7 +15,6 @@ import numpy as np
 
 from hardware.profiles import ServoProfile
 
-JOINTS = ("fin_left", "fin_right", "base_left", "base_right")
 DEFAULT_IDS = (1, 2, 3, 4)  # servo IDs in joint order
 BROADCAST_ID = 0xFE  # every servo on the bus; a broadcast WRITE gets no status packet (ROBOTIS e-Manual)
 ADAPTER_LATENCY_MS = 16.0  # the USB adapter's latency timer: 16 ms, the U2D2's (FTDI) default

@@ -6,9 +6,10 @@
 """
 from __future__ import annotations
 
-from learning.protocol import Env, Rollouts, split_overrides
+from learning.protocol import Env, Rollouts, check_env, split_overrides
 from learning.sim.env import SimEnv
-from learning.sim.morphology import JOINTS, Morphology, default_morphology
+from learning.protocol import JOINTS
+from learning.sim.morphology import Morphology, default_morphology
 
 SIMULATED = {"sim:poppy": "poppy", "sim:desert": "desert"}
 
@@ -20,4 +21,4 @@ def make(name: str, morphology: Morphology | None = None, **overrides) -> Env:
     return SimEnv.create(SIMULATED[name], morphology or default_morphology(), **overrides)
 
 
-__all__ = ["Env", "Rollouts", "make", "split_overrides", "SIMULATED", "JOINTS"]
+__all__ = ["Env", "Rollouts", "check_env", "make", "split_overrides", "SIMULATED", "JOINTS"]

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, field
-from typing import Any, Callable, Protocol
+from typing import Any, Callable, Protocol, cast
 
 import numpy as np
 
 from learning.algos import make_algorithm, policy_options
-from learning.protocol import Env
+from learning import protocol
+from learning.protocol import Env, TrialReport
 from learning.policy import PeriodicPolicy
 
 
@@ -53,7 +54,6 @@ class RunLog(Protocol):
     def logged_rollouts(self, k: int) -> list[RolloutRecord]: ...
 
 
-TrialReport = Callable[[int, "float | None", bool, dict], None]  # (index in the batch, reward, valid, info)
 
 
 def rollout_each(env: Env, q: np.ndarray, rng: np.random.Generator, on_trial: TrialReport):
@@ -69,7 +69,8 @@ def rollout_each(env: Env, q: np.ndarray, rng: np.random.Generator, on_trial: Tr
         told.add(h)
         on_trial(h, reward, valid, info)
 
-    out = env.rollout(q, rng, on_trial=tell) if getattr(env, "trial_by_trial", False) else env.rollout(q, rng)
+    out = (cast(protocol.TrialByTrialEnv, env).rollout(q, rng, on_trial=tell) if protocol.trial_by_trial(env)
+           else env.rollout(q, rng))
     for h in range(len(out.rewards)):
         if h not in told:
             valid = bool(out.valid[h])
@@ -149,7 +150,7 @@ class Runner:
 
     @property
     def deterministic(self) -> bool:
-        return bool(getattr(self.env, "deterministic", False))
+        return protocol.deterministic(self.env)
 
     def _evaluate(self, k: int, first_n: int, theta: np.ndarray, kind: str, env_rng: np.random.Generator
                   ) -> list[RolloutRecord]:
@@ -226,7 +227,7 @@ class Runner:
             (mean_rec,) = self._evaluate(k, N, mean_theta[None], "mean", mean_rng)
             best = [r.reward for r in recs if r.valid]
             rec = IterationRecord(k, mean_theta, mean_rec.reward, mean_rec.valid, max(best, default=None),
-                                  self.algo.state(), self.rng.bit_generator.state)
+                                  self.algo.state(), dict(self.rng.bit_generator.state))
             self.log.iteration(rec)
             done.append(rec)
             if self.on_iteration is not None:

@@ -177,7 +177,7 @@ def _dry_run(tag: Optional[str], algo: str, rollouts: int, seed: int, options: d
     from hardware.servo import JointMap
     from learning.algos import make_algorithm
     from learning.runner import policy_of
-    from learning.sim.morphology import JOINTS
+    from learning.protocol import JOINTS
 
     if not tag:
         raise UserError("learn --dry-run: name a design TAG")

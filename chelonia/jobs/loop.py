@@ -25,6 +25,7 @@ from chelonia.errors import UserError
 from chelonia.store.ledger import Ledger, lease_live, recorded_version
 from chelonia.store.owner import owning
 from chelonia.jobs.pool import run_in_pool
+from learning import protocol
 from learning.algos import ALGORITHMS, full_config
 from chelonia.jobs.envs import ENVIRONMENTS, make
 from chelonia.model.morphology import morphology_of
@@ -164,12 +165,6 @@ def _run_options(home: Path, row: dict[str, Any], given: dict[str, Any] | None) 
     return options
 
 
-def _close(env) -> None:
-    close = getattr(env, "close", None)
-    if close is not None:
-        close()
-
-
 def execute_run(home: str | Path, run_id: str, env_options: dict[str, Any] | None = None,
                 on_iteration: Callable[[IterationRecord], None] | None = None,
                 threads: int | None = None, env=None) -> dict[str, Any]:
@@ -193,14 +188,14 @@ def execute_run(home: str | Path, run_id: str, env_options: dict[str, Any] | Non
             if built:
                 env = _environment(row["env"], design, _run_options(home, row, env_options))
             elif row["env"] == "hardware":
-                env.set_log_dir(_run_options(home, row, None)["log_dir"])
+                protocol.set_log_dir(env, _run_options(home, row, None)["log_dir"])
             try:
                 spec = RunSpec(row["algo"], dict(row["config"]), row["iterations"], row["rollouts"], row["seed"])
                 Runner(spec, env, LedgerLog(ledger, run_id, own.owner), policy_for(env, dict(row["config"])), on_iteration).run()
                 own.finished(run_id)
             finally:
                 if built:
-                    _close(env)
+                    protocol.close(env)
         return summary(ledger, run_id)
 
 
@@ -341,7 +336,7 @@ def evaluate(ledger: Ledger, run_id: str, env_name: str, repeats: int = 1,
                           sim_version=model_version(env_name))
     if env_name == "hardware":
         ledger.set_durable(True)
-        env.set_log_dir(Path(ledger.home) / "hardware" / eval_id)
+        protocol.set_log_dir(env, Path(ledger.home) / "hardware" / eval_id)
     policy = policy_for(env, row["config"])
     thetas = np.array([it["mean_theta"] for it in its])
     rng = np.random.default_rng(evaluation_seed(row, env_name))
@@ -364,7 +359,7 @@ def evaluate(ledger: Ledger, run_id: str, env_name: str, repeats: int = 1,
     finally:
         ledger.finish_evaluation(eval_id, status)
         if built:
-            _close(env)
+            protocol.close(env)
     return {"eval": eval_id, "run": run_id, "env": env_name, "repeats": repeats,
             "iterations": [{"k": it["k"], "lab_reward": it["mean_reward"], "rewards": per_k[it["k"]],
                             "invalid_reasons": reasons[it["k"]]} for it in its]}

@@ -29,9 +29,10 @@ from chelonia.jobs.loop import _environment, _plain, check_env
 from chelonia.model.morphology import morphology_of
 from hardware.profiles import profile
 from hardware.servo import JointMap
+from learning import protocol
 from learning.algos import policy_options
 from learning.runner import policy_of
-from learning.sim.morphology import JOINTS
+from learning.protocol import JOINTS
 
 FORMAT = "chelonia-policy/1"
 
@@ -159,9 +160,7 @@ def play(ledger: Ledger, source: str, env_name: str, repeats: int = 1, iteration
                                    None if valid else str(info.get("reason", "invalid trial")), _plain(info))
             rewards.append(reward)
     finally:
-        close = getattr(env, "close", None)
-        if close is not None:
-            close()
+        protocol.close(env)
     ledger.finish_evaluation(eval_id)
     return {"eval": eval_id, "run": doc["run"], "iteration": doc["iteration"], "env": env_name, "repeats": repeats,
             "recorded_reward": doc["mean_reward"], "recorded_env": doc["env"], "rewards": rewards}

@@ -3,7 +3,7 @@
 The load case (stated in BUILD.md): the robot resting on the lab bed's surface (sinkage left out),
 each fin at its neutral angle, swept through the bed. The medium is close-packed poppy seeds, the
 stiffer state of the study's lab bed, with resistive force theory's measured coefficients (Li, Zhang
-& Goldman, Science 2013, Table S2; reference/granular-rft.md):
+& Goldman, Science 2013, Table S2, as learning.sim.rft.POPPY_CP holds them):
 - base joint: the fin plate moved normal to itself, a vertical plate swept horizontally,
   alpha_x(beta = 90°, gamma = 0) = C11 cos 180° + C01 + C-11 cos(-180°) = 0.107 N/cm³;
 - fin joint: the plate moved in its own plane (the fin joint turns it in its plane), the edgewise
@@ -28,10 +28,12 @@ import shapely
 from shapely.geometry import Polygon
 
 from fins import mount
+from learning.sim import rft
+from learning.sim.kinematics import fin_points, limb_frames
 from learning.sim.morphology import Morphology
 
-ALPHA_SWEEP_N_CM3 = -0.039 * math.cos(math.pi) + 0.086 + 0.018 * math.cos(-math.pi)  # poppy CP, (90°, 0°)
-ALPHA_EDGEWISE_N_CM3 = -0.039 + 0.086 + 0.018  # poppy CP, alpha_x(0°, 0°)
+ALPHA_SWEEP_N_CM3 = float(rft.alpha(math.pi / 2, 0.0, rft.POPPY_CP)[0])  # poppy CP, alpha_x(90°, 0°)
+ALPHA_EDGEWISE_N_CM3 = float(rft.alpha(0.0, 0.0, rft.POPPY_CP)[0])  # poppy CP, alpha_x(0°, 0°)
 DESIGN_FRACTION = 0.2  # ROBOTIS: design loads at <= 1/5 of stall torque
 RIVET_FORCE_N = 0.39 / 5.0 / (4 * 0.006)  # XL-320 horn rivet at the design torque
 G = 9.81
@@ -48,11 +50,11 @@ class Loads:
     reach_mm: float  # deepest fin point below the surface anywhere in the fin joint's range, the body resting
 
 
-def _rotation(axis, q: float) -> np.ndarray:
-    a = np.asarray(axis, dtype=float)
-    a = a / np.linalg.norm(a)
-    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-    return np.eye(3) + math.sin(q) * k + (1.0 - math.cos(q)) * (k @ k)
+def _fin_only(q_fin) -> np.ndarray:
+    """Joint angles (F, 4) with the left fin joint at q_fin (F,) and the base joints at 0 (the load case)."""
+    q = np.zeros((len(q_fin), 4))
+    q[:, 0] = q_fin
+    return q
 
 
 def fin_elements(fin_mm) -> tuple[np.ndarray, np.ndarray]:
@@ -78,19 +80,16 @@ def prying_tension(force_n: float, centre_x_mm: float, rivet_x: list[float]) -> 
 def design_loads(m: Morphology, fin_areal_g_mm2: float) -> Loads:
     """The left limb's loads in the load case above (the right one mirrors it)."""
     pts, area = fin_elements(m.fin_mm)
-    frame = np.asarray(m.fin_frame, dtype=float).T  # columns: fin x, y, z in the limb frame
-    flat = pts @ frame[:, :2].T
-    joint = np.asarray(m.shoulder_mm) + np.asarray(m.fin_joint_mm)
     lo, hi = m.limits_rad[0]
-    reach = max(float(-(joint + flat @ _rotation(m.fin_axis, q).T)[:, 2].min()) for q in np.linspace(lo, hi, 9))
-    rf = _rotation(m.fin_axis, m.neutral_rad[0])
-    local = flat @ rf.T  # fin points about the fin joint, limb frame, mm
-    p = joint + local
+    reach = float(-fin_points(m, _fin_only(np.linspace(lo, hi, 9)), pts)[..., 2].min())
+    p = fin_points(m, _fin_only([m.neutral_rad[0]]), pts)[0]  # the fin at its neutral angle, body frame, mm
+    frame = limb_frames(m, m.neutral_rad[0], 0.0)
+    local = p - np.asarray(m.shoulder_mm) - frame.joint_mm[0]  # fin points about the fin joint, mm
     depth_cm = np.clip(-p[:, 2], 0.0, None) / 10.0
     area_cm2 = area / 100.0
     sweep = ALPHA_SWEEP_N_CM3 * depth_cm * area_cm2  # N per element, normal to the plate
     base = float(np.sum(sweep * np.abs(p[:, 1] - m.shoulder_mm[1]))) / 1000.0
-    rho = np.linalg.norm(np.cross(local, np.asarray(m.fin_axis) / np.linalg.norm(m.fin_axis)), axis=1)
+    rho = np.linalg.norm(np.cross(local, frame.fin_axis[0]), axis=1)
     edge = float(np.sum(ALPHA_EDGEWISE_N_CM3 * depth_cm * area_cm2 * rho)) / 1000.0
     weight = fin_areal_g_mm2 * float(area.sum()) / 1000.0 * G  # N
     horizontal = np.hypot(local[:, 0], local[:, 1])  # lever of the weight about the (horizontal) fin axis

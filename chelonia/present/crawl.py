@@ -1,8 +1,8 @@
 """An animation of the simulated crawl: one rollout of a learned policy, seen from above, as an SVG
 animation (SMIL, no script, no network). The body path comes from the simulator (`SimResult.path`,
 through the environment's `last` result); the belly and fin outlines from the design's morphology,
-placed by the same kinematic chain the simulator uses: shoulder + Rb (fin joint + Rf frame p), the
-right limb the mirror image of the left."""
+placed by the simulator's own kinematic chain (learning.sim.kinematics), the right limb the mirror image of the
+left."""
 from __future__ import annotations
 
 import hashlib
@@ -10,10 +10,11 @@ import html
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from learning.envs import make
+from learning.protocol import last_result
 from learning.policy import PeriodicPolicy
+from learning.sim.kinematics import SIDES, arm_points, fin_points
 from learning.sim.morphology import Morphology
 
 MM_TO_CM = 0.1
@@ -34,7 +35,7 @@ def simulate_crawl(morphology: Morphology, env_name: str, policy: PeriodicPolicy
     q = policy.trajectories(np.asarray(theta, dtype=float)[None])
     rng = np.random.default_rng(int(hashlib.sha256(seed_text.encode()).hexdigest()[:15], 16))
     out = env.rollout(q, rng)
-    path = np.asarray(env.last.path[0], dtype=float)
+    path = np.asarray(last_result(env).path[0], dtype=float)
     loop = np.vstack([q[0], q[0][:1]])  # the closed cycle, sampled at the simulator's sub-steps
     s = np.linspace(0.0, len(q[0]), len(path))
     angles = np.column_stack([np.interp(s, np.arange(len(loop)), loop[:, j]) for j in range(4)])
@@ -43,24 +44,8 @@ def simulate_crawl(morphology: Morphology, env_name: str, policy: PeriodicPolicy
 
 def limbs(m: Morphology, q: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
     """(arm (F, 2, 3): shoulder to fin joint, fin outline (F, P, 3)) of the left and the right limb in
-    the body frame (cm) for joint angles q (F, 4)."""
-    frame = np.asarray(m.fin_frame, dtype=float).T  # columns: fin x, y, z
-    pts = np.column_stack([np.asarray(m.fin_mm), np.zeros(len(m.fin_mm))]) @ frame.T * MM_TO_CM
-    shoulder, joint = np.asarray(m.shoulder_mm) * MM_TO_CM, np.asarray(m.fin_joint_mm) * MM_TO_CM
-    base_axis = np.asarray(m.base_axis, dtype=float) / np.linalg.norm(m.base_axis)
-    fin_axis = np.asarray(m.fin_axis, dtype=float) / np.linalg.norm(m.fin_axis)
-    sides = []
-    for i_fin, i_base, mirror in ((0, 2, 1.0), (1, 3, -1.0)):
-        Rb = Rotation.from_rotvec(q[:, i_base, None] * base_axis).as_matrix()  # (F, 3, 3)
-        Rf = Rotation.from_rotvec(q[:, i_fin, None] * fin_axis).as_matrix()
-        local = joint[None, None, :] + np.einsum("fij,pj->fpi", Rf, pts)
-        fin = shoulder[None, None, :] + np.einsum("fij,fpj->fpi", Rb, local)
-        elbow = shoulder[None, :] + np.einsum("fij,j->fi", Rb, joint)
-        arm = np.stack([np.broadcast_to(shoulder, elbow.shape), elbow], axis=1)
-        fin[..., 1] *= mirror
-        arm[..., 1] *= mirror
-        sides.append((arm, fin))
-    return sides
+    the body frame (cm) for joint angles q (F, 4), placed by the simulator's kinematics."""
+    return [(arm_points(m, q, side) * MM_TO_CM, fin_points(m, q, m.fin_mm, side) * MM_TO_CM) for side in SIDES]
 
 
 def plate_outlines(m: Morphology) -> tuple[np.ndarray, np.ndarray]:

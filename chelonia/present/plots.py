@@ -20,7 +20,7 @@ from chelonia.present.comparison import Comparison, Group, name_of  # noqa: E402
 from chelonia.model.morphology import morphology_of
 from learning.policy import PeriodicPolicy  # noqa: E402
 from learning.runner import policy_for  # noqa: E402
-from learning.sim.morphology import JOINTS  # noqa: E402
+from learning.protocol import JOINTS  # noqa: E402
 
 STYLES = ("-", "--", ":", "-.")
 MARKERS = ("o", "s", "^", "D", "v", "P")

@@ -11,7 +11,7 @@ import numpy as np
 
 from chelonia.present.comparison import Comparison, Group
 from chelonia.present.plots import MARKERS, best_run, colours, log_scale, plt, png_bytes
-from learning.sim.morphology import JOINTS
+from learning.protocol import JOINTS
 
 STYLES_BY_GROUP = ("-", "--")  # action group 0 solid, group 1 dashed
 

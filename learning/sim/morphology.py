@@ -22,7 +22,7 @@ import numpy as np
 
 from learning.sim.servo import ServoModel
 
-JOINTS = ("fin_left", "fin_right", "base_left", "base_right")
+from learning.protocol import JOINTS  # the joint order, named once
 DEFAULT_FILE = Path(__file__).with_name("default_morphology.json")
 
 
