@@ -15,7 +15,7 @@ from shapely.geometry import Polygon, box
 RIVET_PITCH_MM = 12.0  # two OLLO pitches (6 mm) between fin rivets
 FIRST_RIVET_X_MM = 18.0
 MAX_RIVETS = 3
-RIVET_HOLE_MM = 4.3  # 4 mm OLLO-type rivet with clearance (laminate.md)
+RIVET_HOLE_MM = 4.3  # 4 mm OLLO-type rivet with clearance (ROBOTIS e-Manual, XL-320 horn: Ø4.3 clearance)
 ROOT_X_MM = 12.0  # where a fin's outline begins along the span
 PAD_HALF_WIDTH_MM = 7.5  # the fin must be solid this far either side of the rivet line
 EDGE_X_MM = 6.0  # solid fin beyond the last rivet along the span (edge distance >= 1.5 x hole)

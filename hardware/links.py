@@ -11,8 +11,8 @@ from hardware.profiles import ServoProfile
 
 Point = tuple[float, float]
 
-RIVET_MM = 4.0  # OLLO-type plastic rivet, 4 mm body (laminate.md)
-RIVET_HOLE_MM = 4.3  # clearance hole for it in laminate and in prints (hardware.md)
+RIVET_MM = 4.0  # OLLO-type plastic rivet, 4 mm body (ROBOTIS OLLO rivets; Luck et al., RSS 2017)
+RIVET_HOLE_MM = 4.3  # clearance hole for it in laminate and in prints (ROBOTIS e-Manual, XL-320 horn)
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""The two laser passes of a sheet, following the foldable-robotics recipe (laminate.md):
+"""The two laser passes of a sheet, following the foldable-robotics recipe (D. Aukes, PyPI foldable-robotics; docs/references.md):
 
 keepout   = the parts' outlines
 web       = sheet − (keepout ⊕ gap) − jig holes

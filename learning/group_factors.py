@@ -1,6 +1,6 @@
-"""The variational group factor model of GrouPS (Luck et al., AAAI 2016, Sec. 4; reference/groups.md).
+"""The variational group factor model of GrouPS (Luck et al., AAAI 2016, Sec. 4; docs/references.md#learning).
 
-Notation as in groups.md: per group m the rows `rows[m]` of M (D x J) and W (D x K); for each elite
+Notation as in Luck et al. (AAAI 2016): per group m the rows `rows[m]` of M (D x J) and W (D x K); for each elite
 (rollout, step) pair the action a_nt, the basis phi_t, s_t = phi_t^T phi_t and a weight rho_nt with
 c_nt = rho_nt / s_t. Every update needs the data only through weighted sums over those pairs, so
 `Data` keeps the sufficient statistics (sum c a a^T, sum c a phi^T, sum c phi phi^T, ...) and a pass
@@ -218,7 +218,7 @@ def alpha_step(P: Posterior, pri: Priors, L: Layout) -> None:
         P.alpha_shape = np.broadcast_to(pri.a_alpha + 0.5 * Dm, E.shape).copy()
         P.alpha_rate = pri.b_alpha + 0.5 * E
         return
-    # the low-rank objective of groups.md, 1/2 sum (D_m log alpha - alpha E||w||^2) - lam (|U|^2 + |V|^2),
+    # the low-rank objective (docs/references.md#groups-readings), 1/2 sum (D_m log alpha - alpha E||w||^2) - lam (|U|^2 + |V|^2),
     # plus an exponential hyperprior -b_alpha sum alpha that keeps pruned columns at alpha <= D_m / (2 b_alpha);
     # one block-coordinate Newton sweep per pass: rows (U, row offsets), then columns (V, column offsets)
     A = np.broadcast_to(0.5 * Dm, E.shape)

@@ -9,7 +9,7 @@ of q(z), q(W), q(tau), q(alpha) and the mean M (AAAI 2016, Sec. 4); alpha is an 
 group and latent column. Every learner of this package starts from the same mean and the same
 per-coefficient spread `init_std` (the first population's marginal std of every coefficient).
 
-Two modes (reference/groups.md):
+Two modes (docs/references.md#groups-readings):
 
 "release" — the rules of the authors' MATLAB release GrouPS_v1.1.2 (2016), as its public Python port
   shows them: the elite's weights are normalised to sum to 1 over all its (rollout, step) pairs;
@@ -25,7 +25,7 @@ Two modes (reference/groups.md):
 "consistent" (the project's mode, the default) — what it changes, and why:
   * weights with mean 1 over the elite, spread over each rollout's steps so that a rollout counts
     as rank(Phi) observations: its T steps are Theta_n phi_t and span only rank(Phi) directions
-    (2 for the paper's basis). Counting each step once (groups.md's first reading) claims T/rank
+    (2 for the paper's basis). Counting each step once (the first reading, docs/references.md#groups-readings) claims T/rank
     = 10 times the evidence the data hold, and ARD then keeps factors that sampling noise alone
     makes (tests/test_synergy.py shows both); tau's Gamma shape and the data terms agree either way;
   * the exploration model (z, W, tau, alpha) is fitted to the elite's offsets from the mean they
@@ -289,7 +289,7 @@ class GrouPS:
     def summary(self) -> dict[str, Any]:
         W, std = self.sampling()
         tau = (1.0 / std**2)[[g[0] for g in self.config.groups]]
-        return {"W": W.tolist(), "tau": tau.tolist(), "alpha": alpha_mean(self.post, self.config).tolist(),
+        return {"W": W.tolist(), "tau": tau.tolist(), "alpha": alpha_mean(self.post, self.config.priors()).tolist(),
                 "groups": [list(g) for g in self.config.groups], "exploration": self.exploration(),
                 "inner_passes": len(self.last_trace)}
 

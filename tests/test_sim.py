@@ -1,4 +1,4 @@
-"""The granular-media simulator: the physics a correct simulator shows (granular-rft.md, mechanics.md)."""
+"""The granular-media simulator: the physics a correct simulator shows (Li, Zhang & Goldman, Science 2013; docs/references.md)."""
 import dataclasses
 import json
 

@@ -1,4 +1,4 @@
-"""ARD and the latent synergy: the updates as written in groups.md, a planted factor found and an
+"""ARD and the latent synergy: the updates as written in Luck et al. (AAAI 2016, Sec. 4), a planted factor found and an
 absent one pruned, and learning that explores along a planted cross-joint synergy."""
 import numpy as np
 
