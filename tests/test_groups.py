@@ -1,4 +1,4 @@
-"""GrouPS correctness (reference/groups.md); which learner wins belongs to the benchmarks."""
+"""GrouPS correctness (Luck et al., AAAI 2016; docs/references.md#learning); which learner wins belongs to the benchmarks."""
 import json
 
 import numpy as np
@@ -307,3 +307,119 @@ def test_bad_input_raises_clear_errors():
     for bad in ({"init_std": 0.0}, {"latent": -1}, {"floor": -0.1}, {"best": 30}, {"anti_convergence": 0.5}):
         with pytest.raises(ValueError, match=f"{next(iter(bad))} = "):
             GroupsConfig(**bad)
+
+
+# what tell() itself uses, each checked against an independent computation ----------------------------
+def _told(g, theta, rewards, monkeypatch, valid=None):
+    """The arguments tell() hands to GrouPS.data (the pool it learns from)."""
+    seen = {}
+    real = GrouPS.data
+
+    def spy(self, theta, rewards, ratio=None, Z0=None):
+        seen.update(theta=theta, rewards=rewards, ratio=ratio, Z0=Z0)
+        return real(self, theta, rewards, ratio, Z0)
+
+    monkeypatch.setattr(GrouPS, "data", spy)
+    g.tell(theta, rewards, valid)
+    monkeypatch.undo()
+    return seen
+
+
+def test_tell_weights_each_reused_rollout_by_its_importance_ratio_capped_at_one(monkeypatch):
+    rng = np.random.default_rng(21)
+    g = learner(reuse=4, best=10)
+    f = quadratic(PAPER, 21)
+    theta = g.ask(rng)
+    g.tell(theta, f(theta))
+    # the memory's densities under the sampler that drew it, set so that two ratios exceed 1 and two do not
+    g.memory_logp = g.sampler_logpdf(g.memory_theta) + np.array([1.0, -1.0, 0.5, -0.5])
+    theta2 = g.ask(rng)
+    seen = _told(g, theta2, f(theta2), monkeypatch)
+    # ratio = p_now / p_then, capped at 1 (fresh rollouts: 1)
+    np.testing.assert_allclose(seen["ratio"], np.r_[np.ones(20), np.exp(-1.0), 1.0, np.exp(-0.5), 1.0])
+
+
+def test_release_starts_its_inner_loop_at_the_latents_each_valid_rollout_was_drawn_with(monkeypatch):
+    rng = np.random.default_rng(22)
+    g = learner(mode="release", max_passes=1)
+    f = quadratic(PAPER, 22)
+    theta = g.ask(rng)
+    Z = g._asked[1].copy()
+    r = f(theta)
+    valid = np.ones(20, dtype=bool)
+    valid[3] = False  # the latents must follow the valid rollouts, not their positions in the batch
+    P0 = g.post.copy()
+    seen = _told(g, theta, r, monkeypatch, valid)
+    np.testing.assert_array_equal(seen["Z0"], Z[valid])
+    # one pass from the drawn latents, written out: M's update with q(z) at Z (no posterior variance)
+    X = learner(mode="release").data(theta[valid], r[valid], Z0=Z[valid])
+    L, pri = g.layout, g.config.priors()
+    drawn = F.Latent.drawn(X)
+    expected = P0.copy()
+    F.m_step(expected, X, drawn, P0.M.copy(), pri, L)
+    np.testing.assert_allclose(g.post.M, expected.M, rtol=1e-10, atol=1e-12)
+    other = P0.copy()
+    F.m_step(other, X, F.z_step(P0, X, L), P0.M.copy(), pri, L)
+    assert not np.allclose(other.M, expected.M)  # starting from q(z) instead would be seen
+
+
+def test_the_weighted_pca_restart_keeps_the_noise_floor_out_of_w():
+    g = learner()
+    f = quadratic(PAPER, 23)
+    theta = g.ask(np.random.default_rng(23)) * 3.0
+    X = g.data(theta, f(theta))
+    P = g.post.copy()
+    P.tau_shape, P.tau_rate = np.array([2.0, 3.0]), np.array([1.0, 1.0])
+    F.restart_latent(P, X, g.config.priors(), g.layout)
+    scale = np.sqrt(F.tau_mean(P))[g.layout.row_group]
+    S = X.scatter(P.M)[0] * np.outer(scale, scale) / X.rho_sum
+    lam = np.sort(np.linalg.eigvalsh(S))[::-1]
+    Wt = scale[:, None] * P.Omega  # whitened W: its W W^T has the top eigenvalues minus the smallest
+    got = np.sort(np.linalg.eigvalsh(Wt @ Wt.T))[::-1][:3]
+    np.testing.assert_allclose(got, lam[:3] - lam[-1], rtol=1e-8, atol=1e-12)
+    assert lam[-1] > 1e-6  # a floor there is to remove
+
+
+def test_the_latent_precision_has_all_three_terms():
+    rng = np.random.default_rng(24)
+    g = learner(mode="release")
+    f = quadratic(PAPER, 24)
+    theta = g.ask(rng)
+    X = g.data(theta, f(theta))
+    P, L = g.post.copy(), g.layout
+    P.Omega = rng.standard_normal(P.Omega.shape)
+    A = rng.standard_normal((2, 3, 3))
+    P.Sigma_W = A @ A.transpose(0, 2, 1) + 0.1 * np.eye(3)
+    P.tau_shape, P.tau_rate = np.array([2.0, 5.0]), np.array([1.0, 2.0])
+    Z = F.z_step(P, X, L)
+    tau = P.tau_shape / P.tau_rate
+    Lam = np.eye(3)
+    for m, rows in enumerate(L.rows):  # Lam = I + sum_m tau_m (D_m Sigma_W^(m) + Omega^(m)T Omega^(m))
+        Lam = Lam + tau[m] * (len(rows) * P.Sigma_W[m] + P.Omega[rows].T @ P.Omega[rows])
+    np.testing.assert_allclose(Z.Lam_inv, np.linalg.inv(Lam), rtol=1e-10)
+
+
+def test_the_release_inner_loop_stops_once_m_moves_less_than_its_tolerance():
+    g = learner(mode="release")
+    f = quadratic(PAPER, 25)
+    theta = g.ask(np.random.default_rng(25))
+    X = g.data(theta, f(theta), Z0=g._asked[1])
+    P, trace = F.infer_joint(g.post, X, g.config.priors(), g.layout, 200, 0.01)
+    n = len(trace)
+    assert 1 < n < 200
+    before, _ = F.infer_joint(g.post, X, g.config.priors(), g.layout, n - 1, 0.01)
+    assert np.sum(np.linalg.norm(P.M - before.M, axis=1)) < 0.01  # the last pass moved M by less than m_tol
+    earlier, _ = F.infer_joint(g.post, X, g.config.priors(), g.layout, n - 2, 0.01) if n > 2 else (g.post, None)
+    assert np.sum(np.linalg.norm(before.M - earlier.M, axis=1)) >= 0.01  # the one before did not
+
+
+def test_the_consistent_inner_loop_stops_once_the_bound_settles():
+    g = learner()
+    f = quadratic(PAPER, 26)
+    theta = g.ask(np.random.default_rng(26))
+    X = g.data(theta, f(theta))
+    tol = 1e-3
+    _, trace = F.infer_offsets(g.post, X, g.config.priors(), g.layout, 500, tol)
+    assert 1 < len(trace) < 500
+    rel = [abs(b - a) / max(1.0, abs(b)) for a, b in zip(trace, trace[1:])]
+    assert rel[-1] <= tol and all(r > tol for r in rel[:-1])  # it stops at the first settled pass, not later
