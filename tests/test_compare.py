@@ -12,7 +12,7 @@ from chelonia.present import outcomes
 from chelonia.present.comparison import RunData, one_per_seed, resolve
 from chelonia.errors import UserError
 from chelonia.store.ledger import Ledger
-from chelonia.jobs.loop import evaluate
+from chelonia.jobs.evaluations import evaluate
 from chelonia.present.report import markdown
 from tests.conftest import run_cli
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from chelonia import cli
-from chelonia.jobs import loop
+from chelonia.jobs import evaluations
 from tests.conftest import run_cli
 from tests.inprocess import run_here
 
@@ -159,9 +159,27 @@ def test_eval_says_why_a_trial_is_invalid_in_one_line_per_iteration(learned, tmp
         for h in range(len(q)):
             record(h, None, False, {"reason": why}) if h == 1 else record(h, 1.0, True, {})
 
-    monkeypatch.setattr(loop, "rollout_each", invalid_second)
+    monkeypatch.setattr(evaluations, "rollout_each", invalid_second)
     code, out, err = run_here("eval", run, "--env", "sim:desert", home=tmp_path / "home")
     assert code == 0, err
     lines = out.splitlines()
     (said,) = [s for s in lines if s.startswith("iteration 1: 1 invalid: simulator: no quasi-static balance")]
     assert len(said) <= cli.console.width and said.endswith(" …") and not any(s.startswith("iteration 0:") for s in lines)
+
+
+def test_a_played_policy_is_an_evaluation_of_the_runs_own_model_that_compare_shows(learned, tmp_path):
+    from learning.sim.crawler import SIM_VERSION
+
+    home, tag, run = learned
+    shutil.copytree(home, tmp_path / "home")
+    home = tmp_path / "home"
+    played = json.loads(run_cli("play", run, "--env", "sim:desert", "--json", home=home, check=True).stdout)
+    db = sqlite3.connect(home / "chelonia.sqlite")
+    (version,), = db.execute("SELECT sim_version FROM evaluations WHERE id=?", (played["eval"],))
+    assert version == SIM_VERSION  # recorded with the model it ran, as `eval` records it
+    assert played["iteration"] == 1  # the last of the run's two iterations
+    report = json.loads(run_cli("compare", tag, "--out", str(tmp_path / "r" / "index.html"), "--json", home=home,
+                                check=True).stdout)
+    (row,) = [g for g in report["groups"] if run in g["runs"]]
+    assert row["sim_version"] == SIM_VERSION
+    assert row["transfer_sim:desert_n"] == 1 and row["transfer_sim:desert"] == pytest.approx(played["rewards"][0], abs=1e-3)

@@ -15,6 +15,7 @@ from scipy import stats
 from chelonia.present import plots, synergies
 from chelonia.present.comparison import Comparison, Group, RunData, resolve
 from chelonia.present.crawl import crawl_svg, limbs, simulate_crawl
+from learning.sim.crawler import SIM_VERSION
 from chelonia.cli.demo_study import run_demo
 from chelonia.design import CrawlerDesign
 from chelonia.store.ledger import Ledger
@@ -110,6 +111,16 @@ def test_the_page_names_every_run_its_configuration_and_the_software(demo):
     assert "&quot;mode&quot;: &quot;consistent&quot;" in page and "numpy" in page and "matplotlib" in page
     assert page.count("<animate ") == 0  # the animations are images (data URIs), the page has no markup of its own
     assert "http://" not in page.split("<body>")[1].replace("http://www.w3.org", "")
+    assert page.count(f"re-simulated with simulator model {SIM_VERSION}, the model the run was recorded with") == 4
+
+
+def test_a_crawl_re_run_by_another_model_than_the_runs_says_so():
+    from chelonia.present.report import crawl_note
+
+    assert crawl_note(SIM_VERSION, "sim:poppy").endswith("the model the run was recorded with")
+    note = crawl_note("1", "sim:desert")
+    assert f"today's simulator model {SIM_VERSION}" in note and "recorded with model 1" in note
+    assert "not one of its recorded trials" in note
 
 
 def _figures(monkeypatch):

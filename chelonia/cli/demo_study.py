@@ -5,6 +5,7 @@ rollouts); two desert learning sessions each for fins A and C; every lab session
 executed in the desert and every desert session's on the lab bed (the transfer matrix); the comparison
 report with the outcome tables: the fins ranked on each medium and the transfer matrix.
 """
+
 from __future__ import annotations
 
 import time
@@ -14,7 +15,8 @@ from typing import Callable
 
 from chelonia.cli.progress import RunProgress
 from chelonia.jobs.designs import new_design
-from chelonia.jobs.loop import create_runs, evaluate, learn
+from chelonia.jobs.evaluations import evaluate
+from chelonia.jobs.loop import create_runs, learn
 from chelonia.model.spec import CrawlerDesign
 from chelonia.present import outcomes
 from chelonia.present.comparison import resolve
@@ -27,9 +29,16 @@ DESERT_SESSIONS = 2
 DESERT_FINS = ("caretta", "natator")  # A and C
 
 
-def run_demo(home: Path, workers: int = 2, sessions: int = SESSIONS, iterations: int = 10, rollouts: int = 20,
-             desert_sessions: int = DESERT_SESSIONS, say: Callable[[str], None] = print,
-             watch: Callable[[list[str]], RunProgress | None] | None = None) -> dict:
+def run_demo(
+    home: Path,
+    workers: int = 2,
+    sessions: int = SESSIONS,
+    iterations: int = 10,
+    rollouts: int = 20,
+    desert_sessions: int = DESERT_SESSIONS,
+    say: Callable[[str], None] = print,
+    watch: Callable[[list[str]], RunProgress | None] | None = None,
+) -> dict:
     """The study; `watch(run_ids)` may return a progress display to follow the learning and transfer."""
     t0 = time.perf_counter()
     timings = {}
@@ -41,14 +50,19 @@ def run_demo(home: Path, workers: int = 2, sessions: int = SESSIONS, iterations:
             made = new_design(ledger, d)
             tags[fin] = made.rendered.tag
             parent = parent or made.rendered.tag
-            say(f"design {made.rendered.tag}: fin {LETTERS[fin]} ({fin})"
-                + (" — only the fin sheet differs" if made.body_unchanged_from else ""))
+            say(
+                f"design {made.rendered.tag}: fin {LETTERS[fin]} ({fin})"
+                + (" — only the fin sheet differs" if made.body_unchanged_from else "")
+            )
         timings["designs_s"] = time.perf_counter() - t0
-        poppy = {fin: create_runs(ledger, tag, "sim:poppy", "groups", 0, sessions, iterations, rollouts)
-                 for fin, tag in tags.items()}
-        desert = {fin: create_runs(ledger, tags[fin], "sim:desert", "groups", 100, desert_sessions, iterations,
-                              rollouts)
-                  for fin in DESERT_FINS}
+        poppy = {
+            fin: create_runs(ledger, tag, "sim:poppy", "groups", 0, sessions, iterations, rollouts)
+            for fin, tag in tags.items()
+        }
+        desert = {
+            fin: create_runs(ledger, tags[fin], "sim:desert", "groups", 100, desert_sessions, iterations, rollouts)
+            for fin in DESERT_FINS
+        }
     t1 = time.perf_counter()
     all_runs = [r for ids in poppy.values() for r in ids] + [r for ids in desert.values() for r in ids]
     say(f"learning: {len(all_runs)} sessions x {iterations} iterations x {rollouts + 1} rollouts, {workers} worker(s)")
@@ -76,6 +90,11 @@ def run_demo(home: Path, workers: int = 2, sessions: int = SESSIONS, iterations:
     timings["report_s"] = time.perf_counter() - t3
     timings["total_s"] = time.perf_counter() - t0
     summary = markdown(comparison)
-    return {"report": str(paths["index.html"]), "tags": tags, "runs": all_runs, "summary": summary,
-            "outcomes": outcomes.as_dict(comparison),
-            "timings": {k: round(v, 2) for k, v in timings.items()}}
+    return {
+        "report": str(paths["index.html"]),
+        "tags": tags,
+        "runs": all_runs,
+        "summary": summary,
+        "outcomes": outcomes.as_dict(comparison),
+        "timings": {k: round(v, 2) for k, v in timings.items()},
+    }

@@ -1,5 +1,6 @@
 """`chelonia eval`, `chelonia play` and `chelonia policy export`: learned policies executed, recorded and
 written as files."""
+
 from __future__ import annotations
 
 import textwrap
@@ -24,13 +25,20 @@ from chelonia.errors import UserError
 from chelonia.store.ledger import Ledger
 
 
-def eval_cmd(run: str, env: str = typer.Option(..., "--env", help="environment to execute the mean policies in"),
-             repeats: int = typer.Option(1, "--repeats"), robot: Optional[Path] = ROBOT_FILE_OPT,
-             port: Optional[str] = PORT_OPT, camera: Optional[str] = CAMERA_OPT, reset: Optional[str] = RESET_OPT,
-             json_out: bool = JSON) -> None:
+def eval_cmd(
+    run: str,
+    env: str = typer.Option(..., "--env", help="environment to execute the mean policies in"),
+    repeats: int = typer.Option(1, "--repeats"),
+    robot: Optional[Path] = ROBOT_FILE_OPT,
+    port: Optional[str] = PORT_OPT,
+    camera: Optional[str] = CAMERA_OPT,
+    reset: Optional[str] = RESET_OPT,
+    json_out: bool = JSON,
+) -> None:
     """Execute each iteration's mean policy of RUN in ENV (the lab -> desert transfer) and store it."""
     from chelonia.jobs.designs import load_design
-    from chelonia.jobs.loop import check_count, check_env, evaluate
+    from chelonia.jobs.evaluations import evaluate
+    from chelonia.jobs.loop import check_count, check_env
     from chelonia.jobs.robot import cli_values
 
     check_env(env)
@@ -42,13 +50,15 @@ def eval_cmd(run: str, env: str = typer.Option(..., "--env", help="environment t
             raise UserError(f"run {row['id']} has no finished iteration to evaluate")
         robot_env, values = None, None
         if env == "hardware":
-            robot_env, values = connected_robot(home, load_design(led, row["tag"]), robot,
-                                               cli_values(port=port, camera=camera, reset=reset))
+            robot_env, values = connected_robot(
+                home, load_design(led, row["tag"]), robot, cli_values(port=port, camera=camera, reset=reset)
+            )
         try:
             res = evaluate(led, row["id"], env, repeats, env_options=values, env=robot_env)
         except KeyboardInterrupt as e:
-            err_console.print(f"{str(e) or 'interrupted'}; the results so far are kept (evaluation interrupted)",
-                              highlight=False)
+            err_console.print(
+                f"{str(e) or 'interrupted'}; the results so far are kept (evaluation interrupted)", highlight=False
+            )
             raise typer.Exit(getattr(e, "exit_code", 130))
         finally:
             if robot_env is not None:
@@ -61,21 +71,35 @@ def eval_cmd(run: str, env: str = typer.Option(..., "--env", help="environment t
     for row in res["iterations"]:
         vals = [v for v in row["rewards"] if v is not None]
         lab = row["lab_reward"]
-        t.add_row(str(row["k"]), f"{lab:.2f}" if lab is not None else "-",
-                  f"{sum(vals) / len(vals):.2f}" if vals else "invalid")
+        t.add_row(
+            str(row["k"]),
+            f"{lab:.2f}" if lab is not None else "-",
+            f"{sum(vals) / len(vals):.2f}" if vals else "invalid",
+        )
     console.print(t)
     for row in res["iterations"]:
         if row["invalid_reasons"]:
             why = "; ".join(dict.fromkeys(row["invalid_reasons"]))
-            console.print(textwrap.shorten(f"iteration {row['k']}: {len(row['invalid_reasons'])} invalid: {why}",
-                                           console.width, placeholder=" …"), highlight=False, soft_wrap=True)
+            console.print(
+                textwrap.shorten(
+                    f"iteration {row['k']}: {len(row['invalid_reasons'])} invalid: {why}",
+                    console.width,
+                    placeholder=" …",
+                ),
+                highlight=False,
+                soft_wrap=True,
+            )
 
 
-def policy_export(run: str, iteration: Optional[int] = typer.Option(None, "--iteration", help="iteration K (default: the last)"),
-                  best: bool = typer.Option(False, "--best", help="the iteration whose mean policy scored best"),
-                  out: Optional[Path] = typer.Option(None, "--out", help="FILE[.json]: writes FILE.json and FILE.csv "
-                                                     "(default HOME/policies/RUN-kK)"),
-                  json_out: bool = JSON) -> None:
+def policy_export(
+    run: str,
+    iteration: Optional[int] = typer.Option(None, "--iteration", help="iteration K (default: the last)"),
+    best: bool = typer.Option(False, "--best", help="the iteration whose mean policy scored best"),
+    out: Optional[Path] = typer.Option(
+        None, "--out", help="FILE[.json]: writes FILE.json and FILE.csv (default HOME/policies/RUN-kK)"
+    ),
+    json_out: bool = JSON,
+) -> None:
     """A learned gait as JSON and CSV: joint targets per step in rad and in the servo's raw units."""
     from chelonia.jobs.policies import export_paths, policy_document, write_policy
 
@@ -84,31 +108,60 @@ def policy_export(run: str, iteration: Optional[int] = typer.Option(None, "--ite
         paths = export_paths(led.home, doc, out)
     write_policy(doc, paths)
     if json_out:
-        print_json({"run": doc["run"], "iteration": doc["iteration"], "mean_reward": doc["mean_reward"],
-                    "json": str(paths[0]), "csv": str(paths[1])})
+        print_json(
+            {
+                "run": doc["run"],
+                "iteration": doc["iteration"],
+                "mean_reward": doc["mean_reward"],
+                "json": str(paths[0]),
+                "csv": str(paths[1]),
+            }
+        )
         return
     reward = f"{doc['mean_reward']:.2f} cm" if doc["mean_reward"] is not None else "invalid"
-    console.print(f"{doc['run']} iteration {doc['iteration']} (mean policy {reward} in {doc['env']}): "
-                  f"{paths[0]} {paths[1]}", highlight=False)
+    console.print(
+        f"{doc['run']} iteration {doc['iteration']} (mean policy {reward} in {doc['env']}): {paths[0]} {paths[1]}",
+        highlight=False,
+    )
 
 
-def play_cmd(source: str = typer.Argument(..., help="a run id, or a policy file from `chelonia policy export`"),
-             env: str = typer.Option(..., "--env", help="sim:poppy | sim:desert | hardware"),
-             repeats: int = typer.Option(1, "--repeats"),
-             iteration: Optional[int] = typer.Option(None, "--iteration", help="of a run: iteration K (default: the last)"),
-             best: bool = typer.Option(False, "--best", help="of a run: the iteration whose mean policy scored best"),
-             port: Optional[str] = typer.Option(None, "--port", help="hardware: servo bus device"),
-             camera: Optional[str] = typer.Option(None, "--camera", help="hardware: camera index or video file"),
-             reset: str = typer.Option("manual", "--reset", help="hardware: manual | manual:SECONDS | ur:ADDRESS"),
-             json_out: bool = JSON) -> None:
+def play_cmd(
+    source: str = typer.Argument(..., help="a run id, or a policy file from `chelonia policy export`"),
+    env: str = typer.Option(..., "--env", help="sim:poppy | sim:desert | hardware"),
+    repeats: int = typer.Option(1, "--repeats"),
+    iteration: Optional[int] = typer.Option(None, "--iteration", help="of a run: iteration K (default: the last)"),
+    best: bool = typer.Option(False, "--best", help="of a run: the iteration whose mean policy scored best"),
+    robot: Optional[Path] = ROBOT_FILE_OPT,
+    port: Optional[str] = PORT_OPT,
+    camera: Optional[str] = CAMERA_OPT,
+    reset: Optional[str] = RESET_OPT,
+    json_out: bool = JSON,
+) -> None:
     """Execute one policy N times in ENV; the trials are recorded in the ledger as an evaluation."""
-    from chelonia.jobs.policies import play
+    from chelonia.jobs.designs import load_design
+    from chelonia.jobs.loop import check_env
+    from chelonia.jobs.policies import play, policy_source
+    from chelonia.jobs.robot import cli_values
 
-    env_options = None
-    if env == "hardware":
-        env_options = {"reset": reset, **({"port": port} if port else {}), **({"camera": camera} if camera else {})}
-    with ledger() as led:
-        res = play(led, source, env, repeats, iteration, best, env_options)
+    check_env(env)
+    home = home_to_write()
+    with Ledger(home) as led:
+        robot_env, values = None, None
+        if env == "hardware":
+            doc = policy_source(led, source, iteration, best)
+            robot_env, values = connected_robot(
+                home, load_design(led, doc["design"]), robot, cli_values(port=port, camera=camera, reset=reset)
+            )
+        try:
+            res = play(led, source, env, repeats, iteration, best, env_options=values, env=robot_env)
+        except KeyboardInterrupt as e:
+            err_console.print(
+                f"{str(e) or 'interrupted'}; the trials so far are kept (evaluation interrupted)", highlight=False
+            )
+            raise typer.Exit(getattr(e, "exit_code", 130)) from None
+        finally:
+            if robot_env is not None:
+                robot_env.close()
     if json_out:
         print_json(res)
         return

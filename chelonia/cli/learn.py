@@ -1,4 +1,5 @@
 """`chelonia learn` and `chelonia runs`: learning runs on a tagged design, new or resumed, and their progress."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -40,25 +41,26 @@ def learn_cmd(
     port: Optional[str] = PORT_OPT,
     camera: Optional[str] = CAMERA_OPT,
     reset: Optional[str] = RESET_OPT,
-    algo_set: list[str] = typer.Option([], "--algo-set", help="learner option key=value, repeatable (e.g. latent=3, "
-                                       "init_std=0.2, basis=harmonics, J=8); see README"),
-    algo_config: Optional[Path] = typer.Option(None, "--algo-config", help="a TOML file of learner options "
-                                               "(top-level keys; a \\[groups], \\[power], ... table for one algorithm)"),
-    dry_run: bool = typer.Option(False, "--dry-run", help="hardware: print the first trajectories and limits, move nothing"),
+    algo_set: list[str] = typer.Option(
+        [],
+        "--algo-set",
+        help="learner option key=value, repeatable (e.g. latent=3, init_std=0.2, basis=harmonics, J=8); see README",
+    ),
+    algo_config: Optional[Path] = typer.Option(
+        None,
+        "--algo-config",
+        help="a TOML file of learner options (top-level keys; a \\[groups], \\[power], ... table for one algorithm)",
+    ),
+    dry_run: bool = typer.Option(
+        False, "--dry-run", help="hardware: print the first trajectories and limits, move nothing"
+    ),
     json_out: bool = JSON,
 ) -> None:
     """Learn a gait for a tagged design; every rollout is committed to the ledger as it happens."""
     from chelonia.cli.progress import run_progress
     from chelonia.jobs.cluster import connect as connect_cluster
     from chelonia.jobs.designs import load_design
-    from chelonia.jobs.loop import (
-        check_count,
-        check_same_model,
-        create_runs,
-        learn,
-        status_of,
-        validate_runs,
-    )
+    from chelonia.jobs.loop import check_count, create_runs, learn, resumable, validate_runs
     from chelonia.jobs.robot import cli_values
 
     options = {} if resume else _algo_options(algo, rollouts, algo_set, algo_config, mode)
@@ -70,16 +72,7 @@ def learn_cmd(
     robot_env = None
     with Ledger(home) as led:
         if resume:
-            if algo_set or algo_config or mode:
-                raise UserError("--resume continues with the run's own options; --algo-set, --algo-config and "
-                                "--mode start new runs")
-            row = led.run(resume)
-            if row["status"] == "finished":
-                raise UserError(f"run {row['id']} is already finished; start a new one with `chelonia learn {row['tag']}`")
-            check_same_model(row, "resuming it")
-            if status_of(row) == "running":
-                held = row["lease"]
-                raise UserError(f"run {row['id']} is running in process {held['pid']} on {held['host']}")
+            row = resumable(led, resume, bool(algo_set or algo_config or mode))
             run_ids = [row["id"]]
             if row["env"] == "hardware":
                 robot_env, values = connected_robot(home, load_design(led, row["tag"]), robot, given, row["options"])
@@ -93,11 +86,14 @@ def learn_cmd(
             values = None
             if env == "hardware":
                 if workers > 1 or scheduler:
-                    raise UserError("--env hardware: one robot runs one trial at a time, here; "
-                                    "drop --workers and --scheduler")
+                    raise UserError(
+                        "--env hardware: one robot runs one trial at a time, here; drop --workers and --scheduler"
+                    )
                 robot_env, values = connected_robot(home, load_design(led, tag), robot, given)
             try:
-                run_ids = create_runs(led, tag, env, algo, seed, sessions, iterations, rollouts, options, env_options=values)
+                run_ids = create_runs(
+                    led, tag, env, algo, seed, sessions, iterations, rollouts, options, env_options=values
+                )
             except BaseException:
                 if robot_env is not None:
                     robot_env.close()
@@ -113,26 +109,41 @@ def learn_cmd(
         else:
             results = learn(home, run_ids, workers, scheduler, env=robot_env)
     except KeyboardInterrupt as e:
-        err_console.print(f"{str(e) or 'interrupted'}; resume with: chelonia learn --resume {run_ids[0]}"
-                          + (f" (and {len(run_ids) - 1} more, see `chelonia runs`)" if len(run_ids) > 1 else ""),
-                          highlight=False)
+        err_console.print(
+            f"{str(e) or 'interrupted'}; resume with: chelonia learn --resume {run_ids[0]}"
+            + (f" (and {len(run_ids) - 1} more, see `chelonia runs`)" if len(run_ids) > 1 else ""),
+            highlight=False,
+        )
         raise typer.Exit(getattr(e, "exit_code", 130))
     finally:
         if robot_env is not None:
             robot_env.close()
     if json_out:
-        print_json({"runs": [{"id": r["id"], "seed": r["seed"], "status": r["status"], "mean_rewards": r["mean_rewards"]}
-                             for r in results]})
+        print_json(
+            {
+                "runs": [
+                    {"id": r["id"], "seed": r["seed"], "status": r["status"], "mean_rewards": r["mean_rewards"]}
+                    for r in results
+                ]
+            }
+        )
         return
     t = compact_table(id_column("run", [r["id"] for r in results]), "seed", "status", "last mean cm", "best mean cm")
     for r in results:
         last = r["mean_rewards"][-1] if r["mean_rewards"] else None
-        t.add_row(r["id"], str(r["seed"]), r["status"], f"{last:.2f}" if last is not None else "-",
-                  f"{r['best_mean_reward']:.2f}" if r["best_mean_reward"] is not None else "-")
+        t.add_row(
+            r["id"],
+            str(r["seed"]),
+            r["status"],
+            f"{last:.2f}" if last is not None else "-",
+            f"{r['best_mean_reward']:.2f}" if r["best_mean_reward"] is not None else "-",
+        )
     console.print(t)
 
 
-def _algo_options(algo: str, rollouts: int, sets: list[str], path: Optional[Path], mode: Optional[str]) -> dict[str, Any]:
+def _algo_options(
+    algo: str, rollouts: int, sets: list[str], path: Optional[Path], mode: Optional[str]
+) -> dict[str, Any]:
     """The learner options of --algo-config FILE, then --algo-set key=value over them; each checked,
     a bad one named in a UserError."""
     from chelonia.jobs.loop import check_count
@@ -193,8 +204,15 @@ def _dry_run(tag: Optional[str], algo: str, rollouts: int, seed: int, options: d
     raw = jm.to_raw(loop)
     limits = jm.raw_limits(np.asarray(m.limits_rad))
     if json_out:
-        print_json({"design": d.tag, "profile": d.servo.profile, "joints": list(JOINTS),
-                    "limits_raw": limits.tolist(), "trajectories_raw": raw.tolist()})
+        print_json(
+            {
+                "design": d.tag,
+                "profile": d.servo.profile,
+                "joints": list(JOINTS),
+                "limits_raw": limits.tolist(),
+                "trajectories_raw": raw.tolist(),
+            }
+        )
         return
     console.print(f"dry run of {d.tag} ({d.servo.profile}): raw limits {limits.tolist()}")
     for i, traj in enumerate(raw[:3]):
@@ -217,7 +235,11 @@ def runs_cmd(tag: Optional[str] = typer.Argument(None), json_out: bool = JSON) -
     # (`chelonia runs --json` has each field)
     t = compact_table(id_column("run", [r["id"] for r in rows]), "status", "done", "best mean cm", "options")
     for r in rows:
-        t.add_row(r["id"], r["status"], f"{r['iterations_done']}/{r['iterations']}",
-                  f"{r['best_mean_reward']:.2f}" if r["best_mean_reward"] is not None else "-",
-                  " ".join(f"{k}={v}" for k, v in changed_options(r["algo"], r["config"]).items()) or "defaults")
+        t.add_row(
+            r["id"],
+            r["status"],
+            f"{r['iterations_done']}/{r['iterations']}",
+            f"{r['best_mean_reward']:.2f}" if r["best_mean_reward"] is not None else "-",
+            " ".join(f"{k}={v}" for k, v in changed_options(r["algo"], r["config"]).items()) or "defaults",
+        )
     console.print(t)

@@ -6,6 +6,7 @@ in local workers the owner writes the ledger itself, trial by trial; on a Dask c
 owns the ledger and commits what the workers send back (chelonia.jobs.cluster). The ledger is also how
 progress is followed.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -30,10 +31,16 @@ from learning.algos import ALGORITHMS, full_config
 from chelonia.jobs.envs import ENVIRONMENTS, make
 from chelonia.model.morphology import morphology_of
 from learning.sim.crawler import SIM_VERSION
-from learning.runner import IterationRecord, MemoryLog, RolloutRecord, Runner, RunSpec, policy_for, rollout_each
+from learning.runner import IterationRecord, MemoryLog, RolloutRecord, Runner, RunSpec, policy_for
 
-LIMITS = {"--iterations": (1, 10_000), "--rollouts": (2, 10_000), "--sessions": (1, 1_000),
-          "--seed": (0, 2**63 - 1), "--workers": (1, 256), "--repeats": (1, 1_000)}
+LIMITS = {
+    "--iterations": (1, 10_000),
+    "--rollouts": (2, 10_000),
+    "--sessions": (1, 1_000),
+    "--seed": (0, 2**63 - 1),
+    "--workers": (1, 256),
+    "--repeats": (1, 1_000),
+}
 
 
 def check_count(option: str, value: int) -> None:
@@ -53,28 +60,69 @@ class LedgerLog:
         self.owner = owner
 
     def rollout(self, rec: RolloutRecord) -> None:
-        self.ledger.add_rollout(self.run_id, rec.k, rec.n, rec.attempt, rec.kind, rec.theta.tolist(), rec.q_digest,
-                                rec.reward, rec.valid, rec.reason, _plain(rec.info), owner=self.owner)
+        self.ledger.add_rollout(
+            self.run_id,
+            rec.k,
+            rec.n,
+            rec.attempt,
+            rec.kind,
+            rec.theta.tolist(),
+            rec.q_digest,
+            rec.reward,
+            rec.valid,
+            rec.reason,
+            plain_info(rec.info),
+            owner=self.owner,
+        )
 
     def iteration(self, rec: IterationRecord) -> None:
-        self.ledger.add_iteration(self.run_id, rec.k, rec.mean_theta.tolist(), rec.mean_reward, rec.mean_valid,
-                                  rec.best_reward, rec.state, rec.rng, owner=self.owner)
+        self.ledger.add_iteration(
+            self.run_id,
+            rec.k,
+            rec.mean_theta.tolist(),
+            rec.mean_reward,
+            rec.mean_valid,
+            rec.best_reward,
+            rec.state,
+            rec.rng,
+            owner=self.owner,
+        )
 
     def last_iteration(self) -> IterationRecord | None:
         its = self.ledger.iterations(self.run_id)
         if not its:
             return None
         d = its[-1]
-        return IterationRecord(d["k"], np.array(d["mean_theta"]), d["mean_reward"], bool(d["mean_valid"]),
-                               d["best_reward"], d["state"], d["rng"])
+        return IterationRecord(
+            d["k"],
+            np.array(d["mean_theta"]),
+            d["mean_reward"],
+            bool(d["mean_valid"]),
+            d["best_reward"],
+            d["state"],
+            d["rng"],
+        )
 
     def logged_rollouts(self, k: int) -> list[RolloutRecord]:
-        return [RolloutRecord(r["k"], r["n"], r["attempt"], r["kind"], np.array(r["theta"]), r["q_digest"],
-                              r["reward"], bool(r["valid"]), r["reason"], r["info"])
-                for r in self.ledger.rollouts(self.run_id, k)]
+        return [
+            RolloutRecord(
+                r["k"],
+                r["n"],
+                r["attempt"],
+                r["kind"],
+                np.array(r["theta"]),
+                r["q_digest"],
+                r["reward"],
+                bool(r["valid"]),
+                r["reason"],
+                r["info"],
+            )
+            for r in self.ledger.rollouts(self.run_id, k)
+        ]
 
 
-def _plain(info: dict[str, Any]) -> dict[str, Any]:
+def plain_info(info: dict[str, Any]) -> dict[str, Any]:
+    """A trial's info with numpy scalars as plain JSON values."""
     out = {}
     for k, v in info.items():
         if isinstance(v, (np.floating, np.integer, np.bool_)):
@@ -96,7 +144,7 @@ def status_of(row: dict[str, Any]) -> str:
     return status
 
 
-def _environment(name: str, design: CrawlerDesign, options: dict[str, Any]):
+def environment(name: str, design: CrawlerDesign, options: dict[str, Any]):
     """The environment `name` for a design's morphology; bad options are the user's error."""
     try:
         return make(name, morphology_of(design), **options)
@@ -109,15 +157,28 @@ def check_env(env: str) -> None:
         raise UserError(f"--env {env}: must be one of {', '.join(ENVIRONMENTS)}")
 
 
-def validate_runs(ledger: Ledger, tag: str, env: str, algo: str, seed: int, sessions: int, iterations: int,
-                  rollouts: int, algo_config: dict[str, Any] | None = None) -> tuple[str, dict[str, Any]]:
+def validate_runs(
+    ledger: Ledger,
+    tag: str,
+    env: str,
+    algo: str,
+    seed: int,
+    sessions: int,
+    iterations: int,
+    rollouts: int,
+    algo_config: dict[str, Any] | None = None,
+) -> tuple[str, dict[str, Any]]:
     """The design's tag and the algorithm's full config of runs that may be created; UserError if not."""
     row = ledger.design(tag)
     check_env(env)
     if algo not in ALGORITHMS:
         raise UserError(f"--algo {algo}: must be one of {', '.join(ALGORITHMS)}")
-    for name, value in (("--iterations", iterations), ("--rollouts", rollouts), ("--sessions", sessions),
-                        ("--seed", seed)):
+    for name, value in (
+        ("--iterations", iterations),
+        ("--rollouts", rollouts),
+        ("--sessions", sessions),
+        ("--seed", seed),
+    ):
         check_count(name, value)
     check_count("--seed", seed + sessions - 1)
     try:
@@ -138,21 +199,51 @@ def check_same_model(row: dict[str, Any], doing: str) -> None:
     its rewards and new ones would mix two physics."""
     have, now = recorded_version(row), model_version(row["env"])
     if have != now:
-        raise UserError(f"run {row['id']} was learned with simulator model {have}; this chelonia simulates model "
-                        f"{now}, so {doing} would mix two physics: start a new run with `chelonia learn {row['tag']}`")
+        raise UserError(
+            f"run {row['id']} was learned with simulator model {have}; this chelonia simulates model "
+            f"{now}, so {doing} would mix two physics: start a new run with `chelonia learn {row['tag']}`"
+        )
 
 
-def create_runs(ledger: Ledger, tag: str, env: str, algo: str, seed: int, sessions: int, iterations: int,
-                rollouts: int, algo_config: dict[str, Any] | None = None,
-                env_options: dict[str, Any] | None = None) -> list[str]:
+def resumable(ledger: Ledger, run_id: str, new_options: bool = False) -> dict[str, Any]:
+    """The run `run_id` if it can be resumed (`learn --resume`, chelonia.api.learn(resume=...)): UserError when
+    new learner options are given, the run is finished or held by a live owner, or it was learned under another
+    simulator model."""
+    if new_options:
+        raise UserError(
+            "--resume continues with the run's own options; --algo-set, --algo-config and --mode start new runs"
+        )
+    row = ledger.run(run_id)
+    if row["status"] == "finished":
+        raise UserError(f"run {row['id']} is already finished; start a new one with `chelonia learn {row['tag']}`")
+    check_same_model(row, "resuming it")
+    if status_of(row) == "running":
+        held = row["lease"]
+        raise UserError(f"run {row['id']} is running in process {held['pid']} on {held['host']}")
+    return row
+
+
+def create_runs(
+    ledger: Ledger,
+    tag: str,
+    env: str,
+    algo: str,
+    seed: int,
+    sessions: int,
+    iterations: int,
+    rollouts: int,
+    algo_config: dict[str, Any] | None = None,
+    env_options: dict[str, Any] | None = None,
+) -> list[str]:
     """Register `sessions` runs (seeds seed .. seed + sessions - 1) of one design; `env_options` (the
     robot's settings) are stored with each run."""
     tag, cfg = validate_runs(ledger, tag, env, algo, seed, sessions, iterations, rollouts, algo_config)
     ids = []
     for s in range(seed, seed + sessions):
         rid = run_id_for(tag, env, algo, s)
-        ledger.add_run(rid, tag, env, algo, cfg, s, iterations, rollouts, options=env_options,
-                       sim_version=model_version(env))
+        ledger.add_run(
+            rid, tag, env, algo, cfg, s, iterations, rollouts, options=env_options, sim_version=model_version(env)
+        )
         ids.append(rid)
     return ids
 
@@ -165,9 +256,14 @@ def _run_options(home: Path, row: dict[str, Any], given: dict[str, Any] | None) 
     return options
 
 
-def execute_run(home: str | Path, run_id: str, env_options: dict[str, Any] | None = None,
-                on_iteration: Callable[[IterationRecord], None] | None = None,
-                threads: int | None = None, env=None) -> dict[str, Any]:
+def execute_run(
+    home: str | Path,
+    run_id: str,
+    env_options: dict[str, Any] | None = None,
+    on_iteration: Callable[[IterationRecord], None] | None = None,
+    threads: int | None = None,
+    env=None,
+) -> dict[str, Any]:
     """Run (or resume) one run to the end as its one owner. Safe to call in a worker process;
     `threads` caps the simulator's threads (one per worker when workers share the cores); `env`, if
     given, is an environment already built (the connected robot), which stays open."""
@@ -186,12 +282,14 @@ def execute_run(home: str | Path, run_id: str, env_options: dict[str, Any] | Non
             design = load_design(ledger, row["tag"])
             built = env is None
             if built:
-                env = _environment(row["env"], design, _run_options(home, row, env_options))
+                env = environment(row["env"], design, _run_options(home, row, env_options))
             elif row["env"] == "hardware":
                 protocol.set_log_dir(env, _run_options(home, row, None)["log_dir"])
             try:
                 spec = RunSpec(row["algo"], dict(row["config"]), row["iterations"], row["rollouts"], row["seed"])
-                Runner(spec, env, LedgerLog(ledger, run_id, own.owner), policy_for(env, dict(row["config"])), on_iteration).run()
+                Runner(
+                    spec, env, LedgerLog(ledger, run_id, own.owner), policy_for(env, dict(row["config"])), on_iteration
+                ).run()
                 own.finished(run_id)
             finally:
                 if built:
@@ -204,15 +302,30 @@ def summary(ledger: Ledger, run_id: str) -> dict[str, Any]:
     its = ledger.iterations(run_id)
     means = [i["mean_reward"] for i in its]
     valid = [m for m in means if m is not None]
-    return {"id": run_id, "tag": row["tag"], "env": row["env"], "algo": row["algo"], "seed": row["seed"],
-            "status": status_of(row), "iterations_done": len(its), "iterations": row["iterations"],
-            "mean_rewards": means, "best_mean_reward": max(valid) if valid else None,
-            "sim_version": recorded_version(row)}
+    return {
+        "id": run_id,
+        "tag": row["tag"],
+        "env": row["env"],
+        "algo": row["algo"],
+        "seed": row["seed"],
+        "status": status_of(row),
+        "iterations_done": len(its),
+        "iterations": row["iterations"],
+        "mean_rewards": means,
+        "best_mean_reward": max(valid) if valid else None,
+        "sim_version": recorded_version(row),
+    }
 
 
-def learn(home: Path, run_ids: list[str], workers: int = 1, scheduler: str | None = None,
-          env_options: dict[str, Any] | None = None, tick: Callable[[], None] | None = None,
-          env=None) -> list[dict[str, Any]]:
+def learn(
+    home: Path,
+    run_ids: list[str],
+    workers: int = 1,
+    scheduler: str | None = None,
+    env_options: dict[str, Any] | None = None,
+    tick: Callable[[], None] | None = None,
+    env=None,
+) -> list[dict[str, Any]]:
     """Execute runs: here, in `workers` local processes, or on the Dask scheduler at `scheduler` (an
     address, or a client already connected). `tick` is called while waiting (to refresh a progress display from the ledger); `env` is an
     environment already built (the connected robot) that runs them here, one after another."""
@@ -230,8 +343,9 @@ def learn(home: Path, run_ids: list[str], workers: int = 1, scheduler: str | Non
 
             compile_kernels()  # once here, not once per worker on a first run
         threads = max(1, (os.cpu_count() or 1) // workers)  # workers times threads stays within the cores
-        run_in_pool(execute_run, [(str(home), rid, env_options, None, threads) for rid in run_ids], workers,
-                    threads, tick)
+        run_in_pool(
+            execute_run, [(str(home), rid, env_options, None, threads) for rid in run_ids], workers, threads, tick
+        )
     with Ledger(home) as ledger:
         return [summary(ledger, rid) for rid in run_ids]
 
@@ -311,55 +425,14 @@ def _learn_dask(home: Path, run_ids: list[str], scheduler, tick) -> None:
 def evaluation_seed(run: dict[str, Any], env_name: str) -> int:
     """The seed of an evaluation, from content only (never the run id, which is unique per run): two runs
     of the same design, environment, algorithm, config, budget and session seed evaluate identically."""
-    content = [run["tag"], run["env"], run["algo"], run["config"], run["seed"], run["iterations"],
-               run["rollouts"], env_name]
+    content = [
+        run["tag"],
+        run["env"],
+        run["algo"],
+        run["config"],
+        run["seed"],
+        run["iterations"],
+        run["rollouts"],
+        env_name,
+    ]
     return int(hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:15], 16)
-
-
-def evaluate(ledger: Ledger, run_id: str, env_name: str, repeats: int = 1,
-             env_options: dict[str, Any] | None = None, env=None) -> dict[str, Any]:
-    """Execute each iteration's mean policy of a run in another environment and store the results,
-    each the moment it is known. `env`, if given, is the environment already built (the connected
-    robot), which stays open; `env_options` are stored with the evaluation."""
-    row = ledger.run(run_id)
-    check_env(env_name)
-    check_count("--repeats", repeats)
-    its = ledger.iterations(run_id)
-    if not its:
-        raise UserError(f"run {run_id} has no finished iteration to evaluate")
-    check_same_model(row, "evaluating it")
-    built = env is None
-    if built:
-        env = _environment(env_name, load_design(ledger, row["tag"]), env_options or {})
-    eval_id = f"{run_id}@{env_name.split(':')[-1]}-{hashlib.sha256(f'{run_id}{env_name}{time.time_ns()}'.encode()).hexdigest()[:6]}"
-    ledger.add_evaluation(eval_id, run_id, env_name, repeats, options=env_options,
-                          sim_version=model_version(env_name))
-    if env_name == "hardware":
-        ledger.set_durable(True)
-        protocol.set_log_dir(env, Path(ledger.home) / "hardware" / eval_id)
-    policy = policy_for(env, row["config"])
-    thetas = np.array([it["mean_theta"] for it in its])
-    rng = np.random.default_rng(evaluation_seed(row, env_name))
-    q = policy.trajectories(thetas)
-    per_k: dict[int, list[float | None]] = {it["k"]: [] for it in its}
-    reasons: dict[int, list[str]] = {it["k"]: [] for it in its}  # why each invalid trial is not a measurement
-    status = "interrupted"
-    try:
-        for r in range(repeats):
-            def record(h: int, reward: float | None, valid: bool, info: dict, r: int = r) -> None:
-                k = its[h]["k"]
-                reason = None if valid else str(info.get("reason", "invalid trial"))
-                ledger.add_eval_result(eval_id, k, r, reward, valid, reason, _plain(info))
-                per_k[k].append(reward)
-                if reason is not None:
-                    reasons[k].append(reason)
-
-            rollout_each(env, q, np.random.default_rng(rng.integers(2**63)), record)
-        status = "finished"
-    finally:
-        ledger.finish_evaluation(eval_id, status)
-        if built:
-            protocol.close(env)
-    return {"eval": eval_id, "run": run_id, "env": env_name, "repeats": repeats,
-            "iterations": [{"k": it["k"], "lab_reward": it["mean_reward"], "rewards": per_k[it["k"]],
-                            "invalid_reasons": reasons[it["k"]]} for it in its]}

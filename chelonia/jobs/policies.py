@@ -8,6 +8,7 @@ The JSON document (format "chelonia-policy/1"):
     theta phi_t, clipped to the limits) and targets_raw (the same in the servo profile's raw units).
 The CSV holds the targets: a header, then one line per step: step, the joints in rad, the joints raw.
 """
+
 from __future__ import annotations
 
 import csv
@@ -16,7 +17,6 @@ import io
 import json
 import os
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
@@ -25,11 +25,11 @@ import numpy as np
 from chelonia.jobs.designs import load_design
 from chelonia.errors import UserError
 from chelonia.store.ledger import Ledger
-from chelonia.jobs.loop import _environment, _plain, check_env
+from chelonia.jobs.evaluations import record
+from chelonia.jobs.loop import check_env
 from chelonia.model.morphology import morphology_of
 from hardware.profiles import profile
 from hardware.servo import JointMap
-from learning import protocol
 from learning.algos import policy_options
 from learning.runner import policy_of
 from learning.protocol import JOINTS
@@ -66,10 +66,23 @@ def policy_document(ledger: Ledger, run_id: str, iteration: int | None = None, b
     theta = np.array(it["mean_theta"], dtype=float)
     q = policy_of(m, row["config"]).trajectories(theta[None])[0]
     raw = JointMap(profile(design.servo.profile)).to_raw(q)
-    return {"format": FORMAT, "run": row["id"], "design": row["tag"], "env": row["env"], "algo": row["algo"],
-            "iteration": it["k"], "mean_reward": it["mean_reward"], "policy": options, "joints": list(JOINTS),
-            "theta": theta.tolist(), "neutral_rad": list(m.neutral_rad), "limits_rad": [list(lim) for lim in m.limits_rad],
-            "servo_profile": design.servo.profile, "targets_rad": q.tolist(), "targets_raw": raw.tolist()}
+    return {
+        "format": FORMAT,
+        "run": row["id"],
+        "design": row["tag"],
+        "env": row["env"],
+        "algo": row["algo"],
+        "iteration": it["k"],
+        "mean_reward": it["mean_reward"],
+        "policy": options,
+        "joints": list(JOINTS),
+        "theta": theta.tolist(),
+        "neutral_rad": list(m.neutral_rad),
+        "limits_rad": [list(lim) for lim in m.limits_rad],
+        "servo_profile": design.servo.profile,
+        "targets_rad": q.tolist(),
+        "targets_raw": raw.tolist(),
+    }
 
 
 def policy_csv(doc: dict[str, Any]) -> str:
@@ -116,51 +129,71 @@ def load_policy(path: Path) -> dict[str, Any]:
     except json.JSONDecodeError as e:
         raise UserError(f"policy file {path}: not JSON ({e})") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise UserError(f"policy file {path}: format {doc.get('format') if isinstance(doc, dict) else None!r}, "
-                        f"expected {FORMAT!r} (written by `chelonia policy export`)")
+        raise UserError(
+            f"policy file {path}: format {doc.get('format') if isinstance(doc, dict) else None!r}, "
+            f"expected {FORMAT!r} (written by `chelonia policy export`)"
+        )
     q = np.asarray(doc.get("targets_rad"), dtype=float)
     if q.ndim != 2 or q.shape[1] != len(JOINTS) or not np.all(np.isfinite(q)):
         raise UserError(f"policy file {path}: targets_rad must be T x {len(JOINTS)} finite numbers (rad)")
     return doc
 
 
-def play(ledger: Ledger, source: str, env_name: str, repeats: int = 1, iteration: int | None = None,
-         best: bool = False, env_options: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Execute one policy `repeats` times in `env_name` and record the trials as an evaluation of
-    its run. `source`: a run id (its iteration K, best or last mean policy) or an exported file."""
-    check_env(env_name)
-    if repeats < 1:
-        raise UserError(f"--repeats = {repeats}: must be >= 1")
+def policy_source(ledger: Ledger, source: str, iteration: int | None = None, best: bool = False) -> dict[str, Any]:
+    """The policy document `play` executes: of a run (iteration K, the best or the last) or of a policy file."""
     if Path(source).suffix == ".json" or Path(source).is_file():
         if iteration is not None or best:
             raise UserError("--iteration / --best choose from a run; a policy file holds one policy")
-        doc = load_policy(Path(source))
-    else:
-        doc = policy_document(ledger, ledger.run(source)["id"], iteration, best)
-    design = load_design(ledger, doc["design"])
+        return load_policy(Path(source))
+    return policy_document(ledger, ledger.run(source)["id"], iteration, best)
+
+
+def play(
+    ledger: Ledger,
+    source: str,
+    env_name: str,
+    repeats: int = 1,
+    iteration: int | None = None,
+    best: bool = False,
+    env_options: dict[str, Any] | None = None,
+    env=None,
+) -> dict[str, Any]:
+    """Execute one policy `repeats` times in `env_name` and record the trials as an evaluation of
+    its run (chelonia.jobs.evaluations.record, as `eval` does). `source`: a run id (its iteration K, best or last
+    mean policy) or an exported file. `env`, if given, is the environment already built (the connected robot)."""
+    check_env(env_name)
+    if repeats < 1:
+        raise UserError(f"--repeats = {repeats}: must be >= 1")
+    doc = policy_source(ledger, source, iteration, best)
+    run = ledger.run(doc["run"])
     options = dict(env_options or {})
-    if env_name == "hardware":
-        options.setdefault("profile", design.servo.profile)
-        options.setdefault("log_dir", str(ledger.home / "hardware" / f"{doc['run']}-play"))
-    env = _environment(env_name, design, options)
+    if env_name == "hardware" and env is None:
+        options.setdefault("profile", load_design(ledger, doc["design"]).servo.profile)
     q = np.asarray(doc["targets_rad"], dtype=float)
     digest = hashlib.sha256(q.tobytes()).hexdigest()[:12]
-    eval_id = f"{doc['run']}@{env_name.split(':')[-1]}-play-k{doc['iteration']}-" \
-              f"{hashlib.sha256(f'{digest}{time.time_ns()}'.encode()).hexdigest()[:6]}"
-    rng = np.random.default_rng(int(hashlib.sha256(f"{digest}|{env_name}".encode()).hexdigest()[:15], 16))
-    ledger.add_evaluation(eval_id, doc["run"], env_name, repeats)
-    rewards = []
-    try:
-        for r in range(repeats):
-            out = env.rollout(q[None], np.random.default_rng(rng.integers(2**63)))
-            info = {**(out.info[0] if out.info else {}), "play": True, "targets_digest": digest}
-            valid = bool(out.valid[0])
-            reward = float(out.rewards[0]) if valid else None
-            ledger.add_eval_result(eval_id, doc["iteration"], r, reward, valid,
-                                   None if valid else str(info.get("reason", "invalid trial")), _plain(info))
-            rewards.append(reward)
-    finally:
-        protocol.close(env)
-    ledger.finish_evaluation(eval_id)
-    return {"eval": eval_id, "run": doc["run"], "iteration": doc["iteration"], "env": env_name, "repeats": repeats,
-            "recorded_reward": doc["mean_reward"], "recorded_env": doc["env"], "rewards": rewards}
+    seed = int(hashlib.sha256(f"{digest}|{env_name}".encode()).hexdigest()[:15], 16)
+    k = doc["iteration"]
+    res = record(
+        ledger,
+        run,
+        env_name,
+        q[None],
+        [k],
+        repeats,
+        seed,
+        kind=f"play-k{k}",
+        env_options=options or None,
+        env=env,
+        extra={"play": True, "targets_digest": digest},
+    )
+    return {
+        "eval": res["eval"],
+        "run": doc["run"],
+        "iteration": k,
+        "env": env_name,
+        "repeats": repeats,
+        "recorded_reward": doc["mean_reward"],
+        "recorded_env": doc["env"],
+        "rewards": res["rewards"][k],
+        "invalid_reasons": res["invalid_reasons"][k],
+    }

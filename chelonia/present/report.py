@@ -1,5 +1,6 @@
 """The comparison report: one self-contained HTML page (inline images, no script, no network), the PNG
 plots beside it, and a markdown summary for the terminal."""
+
 from __future__ import annotations
 
 import base64
@@ -18,16 +19,39 @@ from matplotlib.colors import to_hex
 from chelonia.version import __version__
 from chelonia.present import outcomes
 from chelonia.present.comparison import Comparison, name_of
+from chelonia.jobs.loop import model_version
 from chelonia.present.crawl import crawl_svg, simulate_crawl
 from chelonia.markdown_text import escape as md_escape
 from chelonia.model.morphology import mass_kg
-from chelonia.present.plots import (best_run, colours, mean_ci, plot_curves, plot_exploration, plot_fins, plot_gait,
-                            plot_last, plot_transfer, policy_of, text_as_written)
+from chelonia.present.plots import (
+    best_run,
+    colours,
+    mean_ci,
+    plot_curves,
+    plot_exploration,
+    plot_fins,
+    plot_gait,
+    plot_last,
+    plot_transfer,
+    policy_of,
+    text_as_written,
+)
 from chelonia.present.synergies import plot_synergies
 from chelonia.model.morphology import morphology_of
 
-PACKAGES = ("numpy", "scipy", "numba", "shapely", "ezdxf", "manifold3d", "trimesh", "cma", "matplotlib", "rich",
-            "typer")
+PACKAGES = (
+    "numpy",
+    "scipy",
+    "numba",
+    "shapely",
+    "ezdxf",
+    "manifold3d",
+    "trimesh",
+    "cma",
+    "matplotlib",
+    "rich",
+    "typer",
+)
 MIME = {".png": "image/png", ".svg": "image/svg+xml"}
 
 
@@ -35,10 +59,19 @@ def design_rows(c: Comparison) -> list[dict[str, Any]]:
     rows = []
     for tag, d in c.designs.items():
         fin = d.fin_outline()
-        rows.append({"tag": tag, "name": name_of(d), "parent": d.parent or "", "fin": d.fin.shape,
-                     "area_cm2": round(fin.area_mm2 / 100, 2), "span_mm": round(fin.span_mm, 1),
-                     "chord_mm": round(fin.chord_mm, 1), "aspect_ratio": round(fin.aspect_ratio, 3),
-                     "mass_g": round(mass_kg(d) * 1000, 1)})
+        rows.append(
+            {
+                "tag": tag,
+                "name": name_of(d),
+                "parent": d.parent or "",
+                "fin": d.fin.shape,
+                "area_cm2": round(fin.area_mm2 / 100, 2),
+                "span_mm": round(fin.span_mm, 1),
+                "chord_mm": round(fin.chord_mm, 1),
+                "aspect_ratio": round(fin.aspect_ratio, 3),
+                "mass_g": round(mass_kg(d) * 1000, 1),
+            }
+        )
     return rows
 
 
@@ -51,12 +84,23 @@ def group_rows(c: Comparison) -> list[dict[str, Any]]:
     for g in c.groups:
         mean, half, n = mean_ci(g.last()[:, None]) if len(g.last()) else (np.array([np.nan]),) * 2 + (np.array([0]),)
         m = g.matrix()
-        row = {"design": g.tag, "name": name_of(c.designs[g.tag]), "env": g.env, "algo": g.algo,
-               "config": g.config, "iterations": g.iterations, "rollouts": g.rollouts, "sim_version": g.sim_version,
-               "sessions": len(g.runs), "runs": [r.id for r in g.runs], "repeats_left_out": g.repeats,
-               "last_mean": _rounded(mean[0]), "last_ci95": _rounded(half[0]),
-               "last_std": _rounded(g.last().std()) if len(g.last()) else None,
-               "best": _rounded(np.nanmax(m)) if np.isfinite(m).any() else None}
+        row = {
+            "design": g.tag,
+            "name": name_of(c.designs[g.tag]),
+            "env": g.env,
+            "algo": g.algo,
+            "config": g.config,
+            "iterations": g.iterations,
+            "rollouts": g.rollouts,
+            "sim_version": g.sim_version,
+            "sessions": len(g.runs),
+            "runs": [r.id for r in g.runs],
+            "repeats_left_out": g.repeats,
+            "last_mean": _rounded(mean[0]),
+            "last_ci95": _rounded(half[0]),
+            "last_std": _rounded(g.last().std()) if len(g.last()) else None,
+            "best": _rounded(np.nanmax(m)) if np.isfinite(m).any() else None,
+        }
         for env in g.transfer_envs():
             t = g.transfer_matrix(env)[:, -1]
             t = t[np.isfinite(t)]
@@ -70,39 +114,74 @@ def summary_rows(c: Comparison) -> list[dict[str, Any]]:
     """The groups as a person reads them: the settings that tell them apart instead of whole configs."""
     rows = []
     for g, r in zip(c.groups, group_rows(c)):
-        rows.append({"design": f"{r['name']} {g.tag}", "env": g.env, "algo": g.algo,
-                     "configuration": c.distinguishing(g, skip=("env", "algo", "budget")) or "-",
-                     "budget": f"{g.iterations}x{g.per_iteration}", "sessions": len(g.runs),
-                     **{k: v for k, v in r.items() if k.startswith(("last_", "best", "transfer_"))}})
+        rows.append(
+            {
+                "design": f"{r['name']} {g.tag}",
+                "env": g.env,
+                "algo": g.algo,
+                "configuration": c.distinguishing(g, skip=("env", "algo", "budget")) or "-",
+                "budget": f"{g.iterations}x{g.per_iteration}",
+                "sessions": len(g.runs),
+                **{k: v for k, v in r.items() if k.startswith(("last_", "best", "transfer_"))},
+            }
+        )
     return rows
 
 
 def markdown(c: Comparison) -> str:
-    lines = ["| design | env | algo | configuration | budget | sessions | last mean ± 95% CI (cm) | best (cm) "
-             "| transfer |", "|---|---|---|---|---|---:|---:|---:|---|"]
+    lines = [
+        "| design | env | algo | configuration | budget | sessions | last mean ± 95% CI (cm) | best (cm) | transfer |",
+        "|---|---|---|---|---|---:|---:|---:|---|",
+    ]
     for g, r in zip(c.groups, group_rows(c)):
-        transfer = ", ".join(f"{k[9:]}: {'-' if v is None else v} (n={r[k + '_n']})" for k, v in r.items()
-                             if k.startswith("transfer_") and not k.endswith("_n"))
-        last = "-" if r["last_mean"] is None else f"{r['last_mean']}" + (
-            f" ± {r['last_ci95']}" if r["last_ci95"] is not None else "")
+        transfer = ", ".join(
+            f"{k[9:]}: {'-' if v is None else v} (n={r[k + '_n']})"
+            for k, v in r.items()
+            if k.startswith("transfer_") and not k.endswith("_n")
+        )
+        last = (
+            "-"
+            if r["last_mean"] is None
+            else f"{r['last_mean']}" + (f" ± {r['last_ci95']}" if r["last_ci95"] is not None else "")
+        )
         config = c.distinguishing(g, skip=("env", "algo", "budget")) or "-"
-        lines.append(f"| {md_escape(r['name'])} `{r['design']}` | {r['env']} | {r['algo']} | {md_escape(config)} | "
-                     f"{g.iterations}x{g.per_iteration} | {r['sessions']} | {last} | {r['best']} | {transfer} |")
+        lines.append(
+            f"| {md_escape(r['name'])} `{r['design']}` | {r['env']} | {r['algo']} | {md_escape(config)} | "
+            f"{g.iterations}x{g.per_iteration} | {r['sessions']} | {last} | {r['best']} | {transfer} |"
+        )
     tables = outcomes.markdown(c)
-    return ("\n".join(lines) + "\n" + "".join(f"note: {md_escape(n)}\n" for n in c.notes)
-            + (f"\n{tables}" if tables else ""))
+    return (
+        "\n".join(lines)
+        + "\n"
+        + "".join(f"note: {md_escape(n)}\n" for n in c.notes)
+        + (f"\n{tables}" if tables else "")
+    )
 
 
 def run_rows(c: Comparison) -> list[dict[str, Any]]:
-    return [{"run": r.id, "design": g.tag, "env": g.env, "algo": g.algo, "seed": r.row["seed"],
-             "status": r.row["status"], "iterations": f"{len(r.curve)}/{g.iterations}", "rollouts": g.rollouts,
-             "config": json.dumps(g.config, sort_keys=True), "evaluated in": ", ".join(sorted(r.transfer)) or "-"}
-            for g in c.groups for r in g.runs]
+    return [
+        {
+            "run": r.id,
+            "design": g.tag,
+            "env": g.env,
+            "algo": g.algo,
+            "seed": r.row["seed"],
+            "status": r.row["status"],
+            "iterations": f"{len(r.curve)}/{g.iterations}",
+            "rollouts": g.rollouts,
+            "config": json.dumps(g.config, sort_keys=True),
+            "evaluated in": ", ".join(sorted(r.transfer)) or "-",
+        }
+        for g in c.groups
+        for r in g.runs
+    ]
 
 
 def software_rows(c: Comparison) -> list[dict[str, Any]]:
-    rows = [{"software": "chelonia", "version": __version__},
-            {"software": "python", "version": platform.python_version()}]
+    rows = [
+        {"software": "chelonia", "version": __version__},
+        {"software": "python", "version": platform.python_version()},
+    ]
     for name in PACKAGES:
         try:
             rows.append({"software": name, "version": metadata.version(name)})
@@ -118,8 +197,9 @@ def _table(rows: list[dict[str, Any]]) -> str:
         return "<p>none</p>"
     keys = list(dict.fromkeys(k for r in rows for k in r))
     head = "".join(f"<th>{html.escape(k)}</th>" for k in keys)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(_cell(r.get(k, '')))}</td>" for k in keys) + "</tr>"
-                   for r in rows)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(_cell(r.get(k, '')))}</td>" for k in keys) + "</tr>" for r in rows
+    )
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
@@ -130,8 +210,10 @@ def _cell(v: Any) -> str:
 
 
 def _img(name: str, data: bytes, mime: str, alt: str, css: str = "") -> str:
-    return (f'<img alt="{html.escape(alt)}" title="{html.escape(name)}" class="{css}" '
-            f'src="data:{mime};base64,{base64.b64encode(data).decode()}"/>')
+    return (
+        f'<img alt="{html.escape(alt)}" title="{html.escape(name)}" class="{css}" '
+        f'src="data:{mime};base64,{base64.b64encode(data).decode()}"/>'
+    )
 
 
 def design_pictures(c: Comparison) -> str:
@@ -143,33 +225,67 @@ def design_pictures(c: Comparison) -> str:
         pics = []
         if d.body_tag not in bodies and (folder / "body" / "preview.svg").exists():
             bodies.add(d.body_tag)
-            pics.append(_img("body/preview.svg", (folder / "body" / "preview.svg").read_bytes(), MIME[".svg"],
-                             f"body sheet {d.body_tag}", "body"))
+            pics.append(
+                _img(
+                    "body/preview.svg",
+                    (folder / "body" / "preview.svg").read_bytes(),
+                    MIME[".svg"],
+                    f"body sheet {d.body_tag}",
+                    "body",
+                )
+            )
         if (folder / "fins" / "preview.svg").exists():
-            pics.append(_img("fins/preview.svg", (folder / "fins" / "preview.svg").read_bytes(), MIME[".svg"],
-                             f"fin sheet of {tag}", "sheet"))
+            pics.append(
+                _img(
+                    "fins/preview.svg",
+                    (folder / "fins" / "preview.svg").read_bytes(),
+                    MIME[".svg"],
+                    f"fin sheet of {tag}",
+                    "sheet",
+                )
+            )
         for png in sorted(folder.glob("**/*.png")) if folder.is_dir() else []:
-            pics.append(_img(str(png.relative_to(folder)), png.read_bytes(), MIME[".png"],
-                             f"{png.stem} of {tag}", "render"))
-        out.append(f'<div class="design"><h3 style="color:{to_hex(col[tag])}">{html.escape(name_of(d))} '
-                   f"<code>{tag}</code></h3>{''.join(pics) or '<p>no files in the design folder</p>'}</div>")
+            pics.append(
+                _img(str(png.relative_to(folder)), png.read_bytes(), MIME[".png"], f"{png.stem} of {tag}", "render")
+            )
+        out.append(
+            f'<div class="design"><h3 style="color:{to_hex(col[tag])}">{html.escape(name_of(d))} '
+            f"<code>{tag}</code></h3>{''.join(pics) or '<p>no files in the design folder</p>'}</div>"
+        )
     return "".join(out)
 
 
+def crawl_note(recorded: str | None, env: str) -> str:
+    """Which model drew a crawl: the simulator re-runs the final mean policy, so the page says whether that is
+    the model the run was recorded with, or another one (then the crawl is not one of the run's trials)."""
+    now = model_version(env)
+    if recorded in (None, now):
+        return f"re-simulated with simulator model {now}, the model the run was recorded with"
+    return (
+        f"re-simulated with today's simulator model {now}; the run was recorded with model {recorded}, "
+        f"so this is not one of its recorded trials"
+    )
+
+
 def crawl_animations(c: Comparison) -> str:
-    """One animation per design: its first simulator group's best session, final mean policy."""
+    """One animation per design: its first simulator group's best session, final mean policy, re-simulated (the
+    caption names the model that re-ran it, crawl_note)."""
     col, shown, out = colours(c), set(), []
     for g in c.groups:
         if g.tag in shown or not g.env.startswith("sim:"):
             continue
         shown.add(g.tag)
         d, run = c.designs[g.tag], best_run(g)
-        crawl = simulate_crawl(morphology_of(d), g.env, policy_of(d, g.config), np.asarray(run.mean_thetas[-1]),
-                               f"crawl|{run.id}|{g.env}")
+        crawl = simulate_crawl(
+            morphology_of(d), g.env, policy_of(d, g.config), np.asarray(run.mean_thetas[-1]), f"crawl|{run.id}|{g.env}"
+        )
         title = f"{name_of(d)} in {g.env}, run {run.id}, iteration {len(run.curve) - 1}"
         svg = crawl_svg(morphology_of(d), crawl, title, to_hex(col[g.tag]))
-        out.append(f"<figure>{_img(f'crawl-{g.tag}.svg', svg.encode(), MIME['.svg'], title, 'crawl')}"
-                   f"<figcaption>{html.escape(title)}</figcaption></figure>")
+        out.append(
+            f"<figure>{_img(f'crawl-{g.tag}.svg', svg.encode(), MIME['.svg'], title, 'crawl')}"
+            f"<figcaption>{html.escape(title)}: {html.escape(crawl_note(g.sim_version, g.env))}"
+            f"</figcaption></figure>"
+        )
     return "".join(out)
 
 
@@ -190,8 +306,12 @@ def render_plots(c: Comparison) -> dict[str, bytes]:
         made = {"fins.png": plot_fins(c)}
         if c.groups:
             made.update({"learning_curves.png": plot_curves(c), "last_iteration.png": plot_last(c)})
-        for name, fn in (("transfer.png", plot_transfer), ("gait.png", plot_gait),
-                         ("exploration.png", plot_exploration), ("synergies.png", plot_synergies)):
+        for name, fn in (
+            ("transfer.png", plot_transfer),
+            ("gait.png", plot_gait),
+            ("exploration.png", plot_exploration),
+            ("synergies.png", plot_synergies),
+        ):
             data = fn(c)
             if data is not None:
                 made[name] = data
@@ -216,12 +336,16 @@ def page(c: Comparison, images: dict[str, bytes], title: str) -> str:
     def changed(v: Any) -> Any:
         return f"[{len(v)} values]" if isinstance(v, list) and len(v) > 6 else v
 
-    diffs = "".join(f"<h3>{html.escape(name_of(c.designs[t]))} <code>{t}</code> vs <code>{a}</code></h3>"
-                    + _table([{"parameter": k, a: changed(va), t: changed(vb)} for k, va, vb in ch])
-                    for t, a, ch in c.diffs)
+    diffs = "".join(
+        f"<h3>{html.escape(name_of(c.designs[t]))} <code>{t}</code> vs <code>{a}</code></h3>"
+        + _table([{"parameter": k, a: changed(va), t: changed(vb)} for k, va, vb in ch])
+        for t, a, ch in c.diffs
+    )
     notes = "".join(f'<p class="note">{html.escape(n)}</p>' for n in c.notes)
-    synergies = img("synergies.png", "<p>No GrouPS run here stores its synergy weights (W, τ, α) in the "
-                                     "per-iteration learner state.</p>")
+    synergies = img(
+        "synergies.png",
+        "<p>No GrouPS run here stores its synergy weights (W, τ, α) in the per-iteration learner state.</p>",
+    )
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title><style>{STYLE}</style></head><body>
 <h1>{html.escape(title)}</h1>{notes}
