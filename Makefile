@@ -25,7 +25,13 @@ demo: $(VENV)/.installed
 run: $(VENV)/.installed
 	$(BIN)/chelonia $(ARGS)
 
+# formatted by ruff: the application and the tests written to it (the libraries follow once their branches land)
+FORMATTED := chelonia tests/test_import_contract.py tests/test_kinematics.py tests/test_env_protocol.py
+
 test: $(VENV)/.installed-test
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check $(FORMATTED)
+	$(BIN)/mypy
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 bench: $(VENV)/.installed-test

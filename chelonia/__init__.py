@@ -7,6 +7,7 @@ The three jobs in a few lines (see chelonia.api):
     runs = chelonia.learn(d, env="sim:poppy", sessions=5)
     chelonia.compare([d], out="r.html")
 """
+
 from __future__ import annotations
 
 import importlib
@@ -14,7 +15,13 @@ from typing import Any
 
 from chelonia.version import __version__
 
-API = ("codesign", "compare", "evaluate", "learn", "relabel")  # and chelonia.design(...): the module chelonia.design is callable
+API = (
+    "codesign",
+    "compare",
+    "evaluate",
+    "learn",
+    "relabel",
+)  # and chelonia.design(...): the module chelonia.design is callable
 __all__ = ["__version__", "codesign", "compare", "design", "evaluate", "learn", "relabel"]
 
 

@@ -6,6 +6,7 @@
 The name serves both, as it always has; the spec itself imports nothing above it. Calling the module loads
 chelonia.api (numpy, the simulator, matplotlib) on first use only, so that reading the spec stays fast.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -14,12 +15,38 @@ import types
 from typing import Any
 
 from chelonia.errors import DesignError
-from chelonia.model.spec import (FIN_SHAPES, SECTIONS, SPEC_SCHEMA, Arm, Body, CrawlerDesign, CutSpec, Fin,
-                                 HingeSpec, Payload, ServoSpec, StackSpec)
+from chelonia.model.spec import (
+    FIN_SHAPES,
+    SECTIONS,
+    SPEC_SCHEMA,
+    Arm,
+    Body,
+    CrawlerDesign,
+    CutSpec,
+    Fin,
+    HingeSpec,
+    Payload,
+    ServoSpec,
+    StackSpec,
+)
 from chelonia.model.validate import validate
 
-__all__ = ["Arm", "Body", "CrawlerDesign", "CutSpec", "DesignError", "FIN_SHAPES", "Fin", "HingeSpec", "Payload",
-           "SECTIONS", "SPEC_SCHEMA", "ServoSpec", "StackSpec", "validate"]
+__all__ = [
+    "Arm",
+    "Body",
+    "CrawlerDesign",
+    "CutSpec",
+    "DesignError",
+    "FIN_SHAPES",
+    "Fin",
+    "HingeSpec",
+    "Payload",
+    "SECTIONS",
+    "SPEC_SCHEMA",
+    "ServoSpec",
+    "StackSpec",
+    "validate",
+]
 
 
 class _CallableModule(types.ModuleType):

@@ -1,4 +1,5 @@
 """User-facing errors: each is reported as one line and exits with code 2; stops by signal."""
+
 import signal
 
 

@@ -4,6 +4,7 @@ A label such as `fin *A* | $x$ <b>` must not turn into emphasis, a new table col
 in BUILD.md or in the comparison summary: every character Markdown (CommonMark, GitHub's tables and
 math) gives a meaning inline is escaped with a backslash, and line breaks become spaces.
 """
+
 from __future__ import annotations
 
 import re

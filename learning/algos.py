@@ -151,7 +151,7 @@ def make_algorithm(name: str, policy: PeriodicPolicy, rng: np.random.Generator,
 
 def changed_options(name: str, config: dict[str, Any]) -> dict[str, Any]:
     """The options of a stored run config that differ from the defaults (for its mode and population)."""
-    base = {k: config[k] for k in ("rollouts", "mode") if k in config}
+    base: dict[str, Any] = {k: config[k] for k in ("rollouts", "mode") if k in config}
     try:
         defaults = full_config(name, base)
     except ValueError:  # a config from another version: show it all

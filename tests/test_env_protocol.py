@@ -1,5 +1,6 @@
 """Every registered environment holds to learning.protocol.Env (the check, after Gymnasium's check_env, runs
 each through two short rollouts); the check itself fails an environment that breaks the protocol."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -49,13 +50,16 @@ class _Broken:
         return Rollouts(np.zeros(len(q)), np.array([True, False]), [{}, {}])  # an invalid trial without a reason
 
 
-@pytest.mark.parametrize("changes,needle", [
-    ({"joint_names": ("a", "b", "c", "d")}, "joint_names"),
-    ({"dt": 0}, "dt"),
-    ({"deterministic": "yes"}, "deterministic"),
-    ({"trial_by_trial": True}, "on_trial"),
-    ({}, "reason"),
-])
+@pytest.mark.parametrize(
+    "changes,needle",
+    [
+        ({"joint_names": ("a", "b", "c", "d")}, "joint_names"),
+        ({"dt": 0}, "dt"),
+        ({"deterministic": "yes"}, "deterministic"),
+        ({"trial_by_trial": True}, "on_trial"),
+        ({}, "reason"),
+    ],
+)
 def test_the_check_names_what_an_environment_gets_wrong(changes, needle):
     with pytest.raises(AssertionError, match=needle):
         check_env(_Broken(**changes))

@@ -1,6 +1,7 @@
 """The import contract (DESIGN.md, Layout): the libraries import nothing of the application; inside chelonia each
 room imports only the rooms below it; no import circle anywhere. Read from the source (AST), so function-level
 imports, `if TYPE_CHECKING:` imports and `importlib.import_module("...")` calls count as much as module-level ones."""
+
 from __future__ import annotations
 
 import ast
@@ -42,8 +43,14 @@ def _imported(node: ast.AST, name: str, is_package: bool) -> list[str]:
             here = name.split(".") if is_package else name.split(".")[:-1]
             base = ".".join(here[: len(here) - node.level + 1] + ([node.module] if node.module else []))
         return [f"{base}.{a.name}" for a in node.names]  # a name that is no module stands for `base`
-    if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "import_module"
-            and node.args and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str)):
+    if (
+        isinstance(node, ast.Call)
+        and isinstance(node.func, ast.Attribute)
+        and node.func.attr == "import_module"
+        and node.args
+        and isinstance(node.args[0], ast.Constant)
+        and isinstance(node.args[0].value, str)
+    ):
         return [node.args[0].value]
     return []
 
@@ -141,8 +148,11 @@ def test_the_libraries_import_nothing_of_chelonia_and_only_what_the_design_allow
 
 
 def test_every_module_of_chelonia_has_its_place_in_the_layers(graph):
-    homeless = [m for m in graph if m.startswith("chelonia") and m not in FACES + BASE
-                and (m.count(".") < 1 or m.split(".")[1] not in ROOMS)]
+    homeless = [
+        m
+        for m in graph
+        if m.startswith("chelonia") and m not in FACES + BASE and (m.count(".") < 1 or m.split(".")[1] not in ROOMS)
+    ]
     assert homeless == []
 
 

@@ -1,5 +1,6 @@
 """The one kinematics (learning.sim.kinematics) against the simulator's compiled element placement
 (kernel.limb), point by point, and against the chain's geometry (rotations keep lengths, mirror symmetry)."""
+
 import numpy as np
 import pytest
 

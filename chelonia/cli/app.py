@@ -1,5 +1,6 @@
 """The chelonia command line (typer + rich): the commands by verb (one module each), and `run`, which
 turns every failure into one line and an exit code. Every command has --json."""
+
 from __future__ import annotations
 
 import signal
@@ -22,8 +23,12 @@ from chelonia.cli.output import console, error_line
 from chelonia.errors import Stopped, UserError
 from chelonia.version import __version__
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
-                  help="Design, fabricate and teach laminate crawling robots inspired by sea turtles.")
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    help="Design, fabricate and teach laminate crawling robots inspired by sea turtles.",
+)
 design_app = typer.Typer(no_args_is_help=True, help="Generate and inspect tagged designs.")
 fin_app = typer.Typer(no_args_is_help=True, help="The fin library.")
 hardware_app = typer.Typer(no_args_is_help=True, help="The real robot: servos and camera.")
@@ -58,9 +63,12 @@ def _print_version(wanted: bool) -> None:
 
 
 @app.callback()
-def _global(home: Optional[Path] = typer.Option(None, "--home", help="home folder (default $CHELONIA_HOME or ./outputs)"),
-            version: bool = typer.Option(False, "--version", is_eager=True, callback=_print_version,
-                                         help="print the version and exit")) -> None:
+def _global(
+    home: Optional[Path] = typer.Option(None, "--home", help="home folder (default $CHELONIA_HOME or ./outputs)"),
+    version: bool = typer.Option(
+        False, "--version", is_eager=True, callback=_print_version, help="print the version and exit"
+    ),
+) -> None:
     STATE["home"] = home
 
 

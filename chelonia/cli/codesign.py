@@ -1,4 +1,5 @@
 """`chelonia codesign` and `chelonia studies`: co-design studies of fin and gait, and their pages."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -22,10 +23,14 @@ def codesign_cmd(
     rollouts: int = typer.Option(20, "--rollouts", help="rollouts per iteration (plus one of the mean policy)"),
     sessions: int = typer.Option(3, "--sessions", help="sessions per candidate and medium, seeds seed .. seed+N-1"),
     seed: int = typer.Option(0, "--seed", help="seeds the optimiser and the sessions"),
-    vary: list[str] = typer.Option([], "--vary", help="also search a number field, e.g. fin.span_ratio=0.6:1.0, "
-                                   "or narrow a count, e.g. fin.scallops=0:4"),
-    pareto: Optional[str] = typer.Option(None, "--pareto", help="secondary objectives of the Pareto front, some of "
-                                         "mass,laser,torque"),
+    vary: list[str] = typer.Option(
+        [],
+        "--vary",
+        help="also search a number field, e.g. fin.span_ratio=0.6:1.0, or narrow a count, e.g. fin.scallops=0:4",
+    ),
+    pareto: Optional[str] = typer.Option(
+        None, "--pareto", help="secondary objectives of the Pareto front, some of mass,laser,torque"
+    ),
     workers: int = typer.Option(1, "--workers", help="local worker processes"),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:port)"),
     resume: Optional[str] = typer.Option(None, "--resume", help="continue an interrupted study"),
@@ -53,24 +58,36 @@ def codesign_cmd(
     if scheduler:  # the cluster answers before a study is recorded; each candidate's runs connect again
         connect_cluster(scheduler).close()
     if not resume:
-        study_id = codesign.create_study(home, tag, env or ["sim:poppy"], algo, objective, budget, sessions,
-                                           iterations, rollouts, seed, vary, pareto)
+        study_id = codesign.create_study(
+            home, tag, env or ["sim:poppy"], algo, objective, budget, sessions, iterations, rollouts, seed, vary, pareto
+        )
     shown = interactive(json_out)
     if shown:
         err_console.print(f"study {study_id}", highlight=False)
 
     def announce(c) -> None:
         if shown:
-            err_console.print(f"candidate {c.n}: {c.tag or '-'} {score_text(c.score, c.stderr)}"
-                              + (f" infeasible: {c.reason}" if c.reason else ""), highlight=False, soft_wrap=True)
+            err_console.print(
+                f"candidate {c.n}: {c.tag or '-'} {score_text(c.score, c.stderr)}"
+                + (f" infeasible: {c.reason}" if c.reason else ""),
+                highlight=False,
+                soft_wrap=True,
+            )
 
-    st = codesign.Study(home, study_id, workers, display=lambda ids: run_progress(home, ids, json_out, "codesign"),
-                          on_candidate=announce, scheduler=scheduler)
+    st = codesign.Study(
+        home,
+        study_id,
+        workers,
+        display=lambda ids: run_progress(home, ids, json_out, "codesign"),
+        on_candidate=announce,
+        scheduler=scheduler,
+    )
     try:
         cands = st.continue_()
     except KeyboardInterrupt as e:
-        err_console.print(f"{str(e) or 'interrupted'}; resume with: chelonia codesign --resume {study_id}",
-                          highlight=False)
+        err_console.print(
+            f"{str(e) or 'interrupted'}; resume with: chelonia codesign --resume {study_id}", highlight=False
+        )
         raise typer.Exit(getattr(e, "exit_code", 130))
     if json_out:
         print_json(study_json(st.row, cands))
@@ -78,11 +95,16 @@ def codesign_cmd(
         console.print(markdown(st.row, cands), highlight=False, markup=False)
 
 
-def studies_cmd(study: Optional[str] = typer.Argument(None, help="a study: its candidates"),
-                out: Optional[Path] = typer.Option(None, "--out", help="with STUDY: learn fins A-D and the winner "
-                                                   "on fresh seeds (once), then write the report into this folder"),
-                workers: int = typer.Option(1, "--workers", help="with --out: local worker processes"),
-                json_out: bool = JSON) -> None:
+def studies_cmd(
+    study: Optional[str] = typer.Argument(None, help="a study: its candidates"),
+    out: Optional[Path] = typer.Option(
+        None,
+        "--out",
+        help="with STUDY: learn fins A-D and the winner on fresh seeds (once), then write the report into this folder",
+    ),
+    workers: int = typer.Option(1, "--workers", help="with --out: local worker processes"),
+    json_out: bool = JSON,
+) -> None:
     """Co-design studies in the ledger, or one study's candidates."""
     from chelonia.cli.progress import run_progress
     from chelonia.jobs.loop import check_count
@@ -96,8 +118,9 @@ def studies_cmd(study: Optional[str] = typer.Argument(None, help="a study: its c
         home = home_to_write()
         with Ledger(home) as led:
             study_id = studies.study(led, study)["id"]
-        report = write_report(home, study_id, out, workers,
-                              display=lambda ids: run_progress(home, ids, json_out, "report"))
+        report = write_report(
+            home, study_id, out, workers, display=lambda ids: run_progress(home, ids, json_out, "report")
+        )
         if json_out:
             print_json(report)
         else:
@@ -119,9 +142,17 @@ def studies_cmd(study: Optional[str] = typer.Argument(None, help="a study: its c
     if json_out:
         print_json([{k: s[k] for k in ("study", "spec", "done", "status", "best")} for s in shown])
         return
-    t = compact_table(id_column("study", [s["study"] for s in shown]), "from", "media", "candidates", "status", "best cm")
+    t = compact_table(
+        id_column("study", [s["study"] for s in shown]), "from", "media", "candidates", "status", "best cm"
+    )
     for s in shown:
         b = s["best"]
-        t.add_row(s["study"], s["spec"]["tag"], " ".join(s["spec"]["envs"]), f"{s['done']}/{s['spec']['budget']}",
-                  s["status"], f"{b['score']:.2f} ± {b['stderr']:.2f}" if b else "-")
+        t.add_row(
+            s["study"],
+            s["spec"]["tag"],
+            " ".join(s["spec"]["envs"]),
+            f"{s['done']}/{s['spec']['budget']}",
+            s["status"],
+            f"{b['score']:.2f} ± {b['stderr']:.2f}" if b else "-",
+        )
     console.print(t)

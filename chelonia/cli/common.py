@@ -1,5 +1,6 @@
 """What the commands share: the global options' state, the --json and hardware options, the ledger of
 the home, tables that show ids whole."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -63,8 +64,9 @@ def read_ledger() -> Ledger:
     return Ledger(home, read_only=not writable)
 
 
-ROBOT_FILE_OPT = typer.Option(None, "--robot", help="hardware: the robot file (default HOME/robot.toml, "
-                                                    "written by `chelonia hardware check`)")
+ROBOT_FILE_OPT = typer.Option(
+    None, "--robot", help="hardware: the robot file (default HOME/robot.toml, written by `chelonia hardware check`)"
+)
 PORT_OPT = typer.Option(None, "--port", help="hardware: servo bus device, e.g. /dev/ttyUSB0")
 CAMERA_OPT = typer.Option(None, "--camera", help="hardware: camera index, video/image file or stream URL")
 RESET_OPT = typer.Option(None, "--reset", help="hardware: manual | manual:SECONDS | ur:ADDRESS")

@@ -1,4 +1,5 @@
 """`chelonia compare`: the comparison report of designs and runs."""
+
 from __future__ import annotations
 
 import sys
@@ -12,9 +13,11 @@ from chelonia.cli.output import console, print_json
 from chelonia.store.ledger import Ledger
 
 
-def compare_cmd(targets: list[str] = typer.Argument(..., help="design tags and/or run ids"),
-                out: Optional[Path] = typer.Option(None, "--out", help="report path (default: HOME/reports/...)"),
-                json_out: bool = JSON) -> None:
+def compare_cmd(
+    targets: list[str] = typer.Argument(..., help="design tags and/or run ids"),
+    out: Optional[Path] = typer.Option(None, "--out", help="report path (default: HOME/reports/...)"),
+    json_out: bool = JSON,
+) -> None:
     """A self-contained HTML report comparing designs and their learning, and a summary here."""
     from chelonia.present.comparison import resolve
     from chelonia.present.report import default_out, group_rows, markdown, write_report
@@ -24,8 +27,14 @@ def compare_cmd(targets: list[str] = typer.Argument(..., help="design tags and/o
         comparison = resolve(led, targets)
     paths = write_report(comparison, (out or default_out(home, targets)).resolve())
     if json_out:
-        print_json({"report": str(paths["index.html"]), "files": {k: str(v) for k, v in paths.items()},
-                    "groups": group_rows(comparison), "notes": comparison.notes})
+        print_json(
+            {
+                "report": str(paths["index.html"]),
+                "files": {k: str(v) for k, v in paths.items()},
+                "groups": group_rows(comparison),
+                "notes": comparison.notes,
+            }
+        )
         return
     sys.stdout.write(markdown(comparison))
     console.print(f"report: {paths['index.html']}", highlight=False)

@@ -1,4 +1,5 @@
 """`chelonia demo`: the whole study in the simulator, end to end, with a report (chelonia.cli.demo_study)."""
+
 from __future__ import annotations
 
 import sys
@@ -16,8 +17,9 @@ def demo_cmd(workers: int = typer.Option(2, "--workers"), json_out: bool = JSON)
 
     home = home_to_write()
     say = (lambda m: None) if json_out else (lambda m: err_console.print(m, highlight=False, markup=False))
-    res = run_demo(home, workers=workers, say=say,
-                   watch=lambda run_ids: run_progress(home, run_ids, json_out, title="demo"))
+    res = run_demo(
+        home, workers=workers, say=say, watch=lambda run_ids: run_progress(home, run_ids, json_out, title="demo")
+    )
     if json_out:
         print_json(res)
         return

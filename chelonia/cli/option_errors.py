@@ -1,5 +1,6 @@
 """One line for an option value the command line cannot read as its type (`--iterations abc`): the
 option, the value as given and what it must be, worded like the checks of values it can read."""
+
 from __future__ import annotations
 
 from chelonia.jobs.codesign import BUDGET
@@ -8,9 +9,11 @@ from chelonia.model.params import section_fields
 from chelonia.model.spec import SECTIONS
 
 BODY_WIDTH = next(meta for name, meta, _ in section_fields(SECTIONS["body"]) if name == "width_mm")
-RANGES = {**{option: f"an integer in [{lo}, {hi}]" for option, (lo, hi) in LIMITS.items()},
-          "--budget": f"an integer in [{BUDGET[0]}, {BUDGET[1]}]",
-          "--body-width": f"a number {BODY_WIDTH.range_text()} ({BODY_WIDTH.unit})"}
+RANGES = {
+    **{option: f"an integer in [{lo}, {hi}]" for option, (lo, hi) in LIMITS.items()},
+    "--budget": f"an integer in [{BUDGET[0]}, {BUDGET[1]}]",
+    "--body-width": f"a number {BODY_WIDTH.range_text()} ({BODY_WIDTH.unit})",
+}
 
 
 def given_value(args: list[str], options: list[str]) -> str | None:
@@ -34,8 +37,9 @@ def unreadable_value_line(error: Exception, args: list[str]) -> str | None:
         return None
     value = given_value(args, options)
     option = next((o for o in options if o in RANGES), options[0])
-    wanted = RANGES.get(option) or ("an integer" if "integer" in message else "a number" if "number" in message
-                                    else None)
+    wanted = RANGES.get(option) or (
+        "an integer" if "integer" in message else "a number" if "number" in message else None
+    )
     if value is None or wanted is None:
         return None
     return f"{option} = {value!r}: must be {wanted}"

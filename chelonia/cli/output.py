@@ -3,6 +3,7 @@
 Both consoles print text as it is: rich markup is off, so a label such as `[/]` or a hint such as
 `pip install 'chelonia[hardware]'` reaches the terminal unchanged. Styles are given as arguments.
 """
+
 from __future__ import annotations
 
 import json
@@ -43,7 +44,13 @@ def progress(json_mode: bool) -> Iterator[Progress | None]:
     if not interactive(json_mode):
         yield None
         return
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("{task.fields[status]}"), TimeElapsedColumn(), console=err_console,
-                  transient=False) as bar:
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[status]}"),
+        TimeElapsedColumn(),
+        console=err_console,
+        transient=False,
+    ) as bar:
         yield bar

@@ -1,6 +1,7 @@
 """Progress of learning runs, followed through the ledger (so local, worker and Dask runs look alike):
 a rich display on a terminal with sessions done, rollouts and the time left; nothing under --json or
 when stderr is not a terminal."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -30,11 +31,20 @@ class RunProgress:
         self.ledger = Ledger(home)
         runs = {rid: self.ledger.run(rid) for rid in run_ids}
         self.budget = {rid: r["iterations"] * (r["rollouts"] + 1) for rid, r in runs.items()}
-        self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                            TextColumn("{task.fields[status]}"), TimeElapsedColumn(), TextColumn("ETA"),
-                            TimeRemainingColumn(), console=console, transient=False)
-        self.total = self.bar.add_task(f"{title}: rollouts", total=sum(self.budget.values()),
-                                       status=f"sessions 0/{len(run_ids)}")
+        self.bar = Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[status]}"),
+            TimeElapsedColumn(),
+            TextColumn("ETA"),
+            TimeRemainingColumn(),
+            console=console,
+            transient=False,
+        )
+        self.total = self.bar.add_task(
+            f"{title}: rollouts", total=sum(self.budget.values()), status=f"sessions 0/{len(run_ids)}"
+        )
         self.rows: dict[str, TaskID] = {}
         if len(run_ids) <= PER_RUN_ROWS:
             self.rows = {rid: self.bar.add_task(f"  {rid}", total=self.budget[rid], status="") for rid in run_ids}

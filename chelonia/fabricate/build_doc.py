@@ -1,4 +1,5 @@
 """BUILD.md: bill of materials, fabrication steps in order, and the cut and print effort."""
+
 from __future__ import annotations
 
 from chelonia.model.body import tie_arm_mm, tie_length_mm
@@ -18,8 +19,10 @@ def _effort_table(render: SheetRender) -> list[str]:
     total = 0.0
     for e in render.effort:
         total += e.seconds
-        rows.append(f"| `{e.file}` | {e.contours} | {e.length_mm / 1000:.2f} m | {e.speed_mm_s:g} mm/s | "
-                    f"{e.seconds / 60:.1f} min |")
+        rows.append(
+            f"| `{e.file}` | {e.contours} | {e.length_mm / 1000:.2f} m | {e.speed_mm_s:g} mm/s | "
+            f"{e.seconds / 60:.1f} min |"
+        )
     rows.append(f"| **total** | | | | **{total / 60:.1f} min** |")
     return rows
 
@@ -32,10 +35,12 @@ def _sheet_bom(renders: list[SheetRender], what: str) -> list[str]:
         counts[m.name] = counts.get(m.name, 0) + len(renders)
     thick = {m.name: m.thickness_mm for m in stack.layers}
     sheets = f"{len(renders)} {what} sheets" if len(renders) > 1 else f"{what} sheet"
-    return [f"- {sheets}, {w:.0f} x {h:.0f} mm, of each layer: "
-            + ", ".join(f"{n} x {k} ({thick[k]:g} mm)" for k, n in counts.items()),
-            f"- jig: a {w:.0f} x {h:.0f} mm plate of 3-6 mm plywood or MDF and {len(renders[0].sheet.jig)} dowel "
-            f"pins of {renders[0].sheet.jig[0].d:g} mm"]
+    return [
+        f"- {sheets}, {w:.0f} x {h:.0f} mm, of each layer: "
+        + ", ".join(f"{n} x {k} ({thick[k]:g} mm)" for k, n in counts.items()),
+        f"- jig: a {w:.0f} x {h:.0f} mm plate of 3-6 mm plywood or MDF and {len(renders[0].sheet.jig)} dowel "
+        f"pins of {renders[0].sheet.jig[0].d:g} mm",
+    ]
 
 
 def _numbered(steps: list[Step]) -> list[str]:
@@ -49,8 +54,9 @@ def _effort_tables(placed: list[tuple[str, SheetRender]]) -> list[str]:
     return out
 
 
-def laminate_steps(d: CrawlerDesign, body: list[SheetRender], fins: list[SheetRender], fin_only: bool,
-                   fin_rivets: int) -> tuple[list[Step], list[Step]]:
+def laminate_steps(
+    d: CrawlerDesign, body: list[SheetRender], fins: list[SheetRender], fin_only: bool, fin_rivets: int
+) -> tuple[list[Step], list[Step]]:
     """(fabrication steps, folding and fitting steps) of the laminate parts BUILD.md lists, each fin
     on fin_rivets rivets."""
     groups = {"fins": [f for f, _ in sheet_folders("fins", fins)]}
@@ -59,8 +65,15 @@ def laminate_steps(d: CrawlerDesign, body: list[SheetRender], fins: list[SheetRe
     return fabrication_steps(groups), fin_swap_steps(fin_rivets) if fin_only else folding_steps(d, fin_rivets)
 
 
-def build_md(d: CrawlerDesign, body: list[SheetRender], fins: list[SheetRender], prints: Prints, loads: LoadReport,
-             mass: dict[str, float], body_unchanged_from: str | None) -> str:
+def build_md(
+    d: CrawlerDesign,
+    body: list[SheetRender],
+    fins: list[SheetRender],
+    prints: Prints,
+    loads: LoadReport,
+    mass: dict[str, float],
+    body_unchanged_from: str | None,
+) -> str:
     fin = d.fin_outline()
     fin_only = body_unchanged_from is not None
     fabrication, folding = laminate_steps(d, body, fins, fin_only, loads.fin_rivets)
@@ -70,8 +83,11 @@ def build_md(d: CrawlerDesign, body: list[SheetRender], fins: list[SheetRender],
     if d.parent:
         lines += [f"Parent design: `{d.parent}`", ""]
     if body_unchanged_from:
-        lines += [f"**Only the fin sheet needs cutting**: the body files are byte-identical to those of "
-                  f"`{body_unchanged_from}`. Cut `fins/`, unrivet the old fins and rivet the new ones.", ""]
+        lines += [
+            f"**Only the fin sheet needs cutting**: the body files are byte-identical to those of "
+            f"`{body_unchanged_from}`. Cut `fins/`, unrivet the old fins and rivet the new ones.",
+            "",
+        ]
     lines += ["## Bill of materials", ""]
     if fin_only:
         lines += _sheet_bom(fins, "fin") + fastener_bom(d, loads, fins_only=True) + [""]
@@ -92,11 +108,18 @@ def build_md(d: CrawlerDesign, body: list[SheetRender], fins: list[SheetRender],
     lines += ["## Fabrication, in order", "", *_numbered(fabrication)]
     if not fin_only:
         onto = "stock horns" if servo_of(d).horn_holes else "servos' shafts"
-        lines.append(f"{len(fabrication) + 1}. Fold (see below), mount the servos, fasten the printed horns to the "
-                     f"{onto} ({servo_of(d).horn_fastener}), rivet the links to the printed horns and the fins to "
-                     "the fin-mount plates.")
-        lines += ["", "## Folding and fitting", "",
-                  f"The folded robot, joints at 0: `{PNG_FILE}`, and one STL per part in `fold/` (mm).", ""]
+        lines.append(
+            f"{len(fabrication) + 1}. Fold (see below), mount the servos, fasten the printed horns to the "
+            f"{onto} ({servo_of(d).horn_fastener}), rivet the links to the printed horns and the fins to "
+            "the fin-mount plates."
+        )
+        lines += [
+            "",
+            "## Folding and fitting",
+            "",
+            f"The folded robot, joints at 0: `{PNG_FILE}`, and one STL per part in `fold/` (mm).",
+            "",
+        ]
     else:
         lines += ["", "## Fitting", ""]
     lines += [f"- {st.text}" for st in folding]

@@ -1,5 +1,6 @@
 """The laminate steps of BUILD.md — fabrication and folding — each with the features it relies on,
 so a check (and a property test) can tell that every feature a step names is in the cut files."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -42,27 +43,37 @@ def fabrication_steps(groups: dict[str, list[str]]) -> list[Step]:
     where = ", ".join(f"`{f}/`" for f in folders)
     plates = ", ".join(f"`{f}/pin-plate.dxf`" for f in folders)
     return [
-        Step(f"Jig: cut the pin plate ({plates}, the same size as its sheet) from 3-6 mm plywood or MDF and press a "
-             "dowel pin of the jig holes' diameter into each of its holes. Lay it, like every sheet, against the "
-             "laser bed's origin corner: its pins then stand where the files' `JIG` circles are."),
-        Step(f"First laser pass, one sheet at a time ({where}): cut each `pass1-L*.dxf` from its own material, "
-             "the sheet against the bed's origin corner. Each file runs `ETCH` (labels, L5 only: engrave, do not "
-             "cut through), then `JIG` (the alignment holes), then `CUT`. Do not cut the `STOCK` layer: it is the "
-             "sheet's edge, drawn for placing the sheet. Each sheet comes off the bed in one piece: support "
-             "bridges hold every panel until the release cut. Layer L1 is the bottom.",
-             tuple(Need(g, "*", "jig hole", 5) for g in groups)),
-        Step("Adhesive: L2 goes on top of L1, L4 goes under L5; every sheet keeps the side up that it was cut "
-             "with, since the jig is keyed (the fifth hole, beside the lower-left pin) and takes no flipped sheet "
-             "or pair. (a) L1 on the pins, L2 on it with its backing paper up; heat-press (85-104 °C); peel the "
-             "paper. (b) L4 on the empty pins first, backing paper down, then L5 on it; heat-press; lift the pair "
-             "off the pins without turning it over and peel the paper from below."),
-        Step("Laminate: L1+L2 on the pins, the polyester L3 on it, then the L4+L5 pair, adhesive down; "
-             "heat-press the whole stack."),
-        Step("Second laser pass: lay the pin plate in the laser again, the laminate on its pins, and cut the "
-             "`RELEASE` layer of `pass2-release.dxf`: it cuts through the support bridges and frees the parts "
-             "from the web. **Do not cut the `JIG` circles of this file with the pins in place**: they are only "
-             "there to line the file up with the pins (the holes were cut in the first pass); cutting them burns "
-             "the pins and the plate. Turn that layer off in the laser program."),
+        Step(
+            f"Jig: cut the pin plate ({plates}, the same size as its sheet) from 3-6 mm plywood or MDF and press a "
+            "dowel pin of the jig holes' diameter into each of its holes. Lay it, like every sheet, against the "
+            "laser bed's origin corner: its pins then stand where the files' `JIG` circles are."
+        ),
+        Step(
+            f"First laser pass, one sheet at a time ({where}): cut each `pass1-L*.dxf` from its own material, "
+            "the sheet against the bed's origin corner. Each file runs `ETCH` (labels, L5 only: engrave, do not "
+            "cut through), then `JIG` (the alignment holes), then `CUT`. Do not cut the `STOCK` layer: it is the "
+            "sheet's edge, drawn for placing the sheet. Each sheet comes off the bed in one piece: support "
+            "bridges hold every panel until the release cut. Layer L1 is the bottom.",
+            tuple(Need(g, "*", "jig hole", 5) for g in groups),
+        ),
+        Step(
+            "Adhesive: L2 goes on top of L1, L4 goes under L5; every sheet keeps the side up that it was cut "
+            "with, since the jig is keyed (the fifth hole, beside the lower-left pin) and takes no flipped sheet "
+            "or pair. (a) L1 on the pins, L2 on it with its backing paper up; heat-press (85-104 °C); peel the "
+            "paper. (b) L4 on the empty pins first, backing paper down, then L5 on it; heat-press; lift the pair "
+            "off the pins without turning it over and peel the paper from below."
+        ),
+        Step(
+            "Laminate: L1+L2 on the pins, the polyester L3 on it, then the L4+L5 pair, adhesive down; "
+            "heat-press the whole stack."
+        ),
+        Step(
+            "Second laser pass: lay the pin plate in the laser again, the laminate on its pins, and cut the "
+            "`RELEASE` layer of `pass2-release.dxf`: it cuts through the support bridges and frees the parts "
+            "from the web. **Do not cut the `JIG` circles of this file with the pins in place**: they are only "
+            "there to line the file up with the pins (the holes were cut in the first pass); cutting them burns "
+            "the pins and the plate. Turn that layer off in the laser program."
+        ),
     ]
 
 
@@ -77,35 +88,52 @@ def folding_steps(d: "CrawlerDesign", fin_rivets: int) -> list[Step]:
     plates = [f"fin-mount-{side}" for side in SIDES]
     fins = [f"fin-{side}" for side in SIDES]
     return [
-        Step(f"Body: fold the apex flap up along the apex hinge to {upturn:g}° and tie it with cord through "
-             f"each pair of tie holes ({tie_length_mm(upturn, arm):.1f} mm between holes {2 * arm:g} mm apart "
-             f"when flat).",
-             (Need("body", "body", "tie hole", 4), Need("body", "body", hinge="apex", fold_deg=upturn))),
-        Step(f"Base servos: fasten each {s.model} onto the body plate through its {servo_holes} holes "
-             f"({s.mount_fastener}, one per hole), cable "
-             "through the slot beside it.", (Need("body", "body", "base-servo hole", 2 * servo_holes),)),
-        Step(f"Arms: fold the front wall ({g.wall_mm:g} mm, carries the fin servo) and the rear wall "
-             f"({g.rear_wall_mm:g} mm) down 90° along their hinges: a U channel, open side down. Then fold the "
-             "end flap down over the ends of the walls: the tab at each wall's end goes through its slot in the "
-             "flap, which locks both walls at 90° and the flap closed. The fin servo fastens to the outside of the "
-             "front wall, shaft pointing forward.",
-             tuple(Need("body", a, hinge=h, fold_deg=90.0) for a in arms for h in ("front wall", "rear wall", "end flap"))
-             + tuple(Need("body", a, "fin-servo hole", servo_holes) for a in arms)),
-        Step("Links: each arm's root rivets to its base servo's printed horn, each fin-mount plate to its fin "
-             "servo's printed horn; index pins on the horns go through the small index holes, so a left part "
-             "cannot be fitted on the right.",
-             tuple(Need("body", p, "link rivet hole", len(link.rivets)) for p in arms + plates)
-             + tuple(Need("body", p, "link index hole", 1) for p in arms + plates)),
-        Step(f"Fin-mount plates stay flat; each fin rivets to the front of its plate with {fin_rivets} rivets, "
-             f"through the plate's first {fin_rivets} fin rivet holes from the horn (the plate has "
-             f"{len(mount.PLATE_RIVETS)}, for fins that need more).",
-             tuple(Need("body", p, "fin rivet hole", len(mount.PLATE_RIVETS)) for p in plates)
-             + tuple(Need("fins", f, "fin rivet hole", fin_rivets) for f in fins)),
+        Step(
+            f"Body: fold the apex flap up along the apex hinge to {upturn:g}° and tie it with cord through "
+            f"each pair of tie holes ({tie_length_mm(upturn, arm):.1f} mm between holes {2 * arm:g} mm apart "
+            f"when flat).",
+            (Need("body", "body", "tie hole", 4), Need("body", "body", hinge="apex", fold_deg=upturn)),
+        ),
+        Step(
+            f"Base servos: fasten each {s.model} onto the body plate through its {servo_holes} holes "
+            f"({s.mount_fastener}, one per hole), cable "
+            "through the slot beside it.",
+            (Need("body", "body", "base-servo hole", 2 * servo_holes),),
+        ),
+        Step(
+            f"Arms: fold the front wall ({g.wall_mm:g} mm, carries the fin servo) and the rear wall "
+            f"({g.rear_wall_mm:g} mm) down 90° along their hinges: a U channel, open side down. Then fold the "
+            "end flap down over the ends of the walls: the tab at each wall's end goes through its slot in the "
+            "flap, which locks both walls at 90° and the flap closed. The fin servo fastens to the outside of the "
+            "front wall, shaft pointing forward.",
+            tuple(
+                Need("body", a, hinge=h, fold_deg=90.0) for a in arms for h in ("front wall", "rear wall", "end flap")
+            )
+            + tuple(Need("body", a, "fin-servo hole", servo_holes) for a in arms),
+        ),
+        Step(
+            "Links: each arm's root rivets to its base servo's printed horn, each fin-mount plate to its fin "
+            "servo's printed horn; index pins on the horns go through the small index holes, so a left part "
+            "cannot be fitted on the right.",
+            tuple(Need("body", p, "link rivet hole", len(link.rivets)) for p in arms + plates)
+            + tuple(Need("body", p, "link index hole", 1) for p in arms + plates),
+        ),
+        Step(
+            f"Fin-mount plates stay flat; each fin rivets to the front of its plate with {fin_rivets} rivets, "
+            f"through the plate's first {fin_rivets} fin rivet holes from the horn (the plate has "
+            f"{len(mount.PLATE_RIVETS)}, for fins that need more).",
+            tuple(Need("body", p, "fin rivet hole", len(mount.PLATE_RIVETS)) for p in plates)
+            + tuple(Need("fins", f, "fin rivet hole", fin_rivets) for f in fins),
+        ),
     ]
 
 
 def fin_swap_steps(fin_rivets: int) -> list[Step]:
     """A new fin pair, each fin on fin_rivets rivets, on a robot already built."""
-    return [Step(f"Unrivet the old fins from the fin-mount plates and rivet the new ones in their place, "
-                 f"{fin_rivets} rivets each through the plate's first {fin_rivets} fin rivet holes from the horn.",
-                 tuple(Need("fins", f"fin-{side}", "fin rivet hole", fin_rivets) for side in SIDES))]
+    return [
+        Step(
+            f"Unrivet the old fins from the fin-mount plates and rivet the new ones in their place, "
+            f"{fin_rivets} rivets each through the plate's first {fin_rivets} fin rivet holes from the horn.",
+            tuple(Need("fins", f"fin-{side}", "fin rivet hole", fin_rivets) for side in SIDES),
+        )
+    ]

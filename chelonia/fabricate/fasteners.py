@@ -1,5 +1,6 @@
 """What holds a design together, counted by fastener: every rivet joins a stack of holes, so a
 rivet is counted once where it goes, never once per hole it passes through."""
+
 from __future__ import annotations
 
 import math
@@ -33,10 +34,18 @@ def fastenings(d: CrawlerDesign, fin_rivets: int) -> list[Fastening]:
     horn_kind = s.horn_fastener
     per_horn = len(s.horn_holes) or 1
     out = [
-        Fastening(s.mount_fastener, "servo cases to the body plate and the arms' front walls (4 servos)",
-                  4 * len(s.mount_holes)),
-        Fastening(horn_kind, "printed horns to the stock horns (4 horns)" if s.horn_holes
-                  else "printed horns to the servo shafts (4 horns)", 4 * per_horn),
+        Fastening(
+            s.mount_fastener,
+            "servo cases to the body plate and the arms' front walls (4 servos)",
+            4 * len(s.mount_holes),
+        ),
+        Fastening(
+            horn_kind,
+            "printed horns to the stock horns (4 horns)"
+            if s.horn_holes
+            else "printed horns to the servo shafts (4 horns)",
+            4 * per_horn,
+        ),
         Fastening(RIVET, "arm roots to the base horns", 2 * link),
         Fastening(RIVET, "fin-mount plates to the fin horns", 2 * link),
         Fastening(RIVET, FIN_RIVETS, 2 * fin_rivets),

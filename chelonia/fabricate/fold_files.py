@@ -1,5 +1,6 @@
 """The fold model's files in a design folder: one binary STL per part under fold/ (mm, body frame)
 and fold.png, the picture of the folded robot."""
+
 from __future__ import annotations
 
 import numpy as np

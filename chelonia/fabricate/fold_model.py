@@ -8,6 +8,7 @@ Nothing here reads the simulator's numbers except the fin's attitude (the morpho
 so a fin pitched on its mount follows): shoulder and fin joint come from the laminate's holes, the
 hinge folds and the parts' own dimensions, which is what tests/test_fold.py holds the morphology to.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -44,7 +45,7 @@ class FoldedPart:
 
     def mirrored(self) -> "FoldedPart":
         """The right-hand twin of a left part."""
-        flip = (lambda m: None if m is None else m.copy().apply_transform(MIRROR_Y))
+        flip = lambda m: None if m is None else m.copy().apply_transform(MIRROR_Y)
         return FoldedPart(self.name.replace("left", "right"), self.kind, flip(self.mesh), flip(self.preview))
 
 
@@ -91,8 +92,9 @@ def panels(part: Part) -> list[Polygon]:
     return [g for g in getattr(geom, "geoms", [geom]) if isinstance(g, Polygon) and g.area > 1.0]
 
 
-def folded_laminate(d: CrawlerDesign, part: Part, z0: float
-                    ) -> tuple[Manifold, dict[str, np.ndarray], list[tuple[Polygon, np.ndarray]]]:
+def folded_laminate(
+    d: CrawlerDesign, part: Part, z0: float
+) -> tuple[Manifold, dict[str, np.ndarray], list[tuple[Polygon, np.ndarray]]]:
     """The part folded about its hinges as their records say, in its own frame lifted to z0: each
     hinge turns the panels on its moving side (left of a -> b) by its own angle over its own gap; the
     panels on no hinge's moving side stay put. One solid (panels joined by the bent film), each
@@ -126,8 +128,9 @@ def _on_moving_side(h: Hinge, panel: Polygon) -> bool:
     return (p.x - ax) * -ty + (p.y - ay) * tx > 0.0
 
 
-def preview(placed: list[tuple[Polygon, np.ndarray]], z0: float, thickness: float, m: np.ndarray | None = None
-            ) -> trimesh.Trimesh:
+def preview(
+    placed: list[tuple[Polygon, np.ndarray]], z0: float, thickness: float, m: np.ndarray | None = None
+) -> trimesh.Trimesh:
     """Panels as plain slabs (outer outline, simplified, no holes), each at its transform (then m)."""
     meshes = []
     for poly, t in placed:
@@ -149,8 +152,9 @@ def film_solid(h: Hinge, z_f: float, d: CrawlerDesign, extent: Polygon, moving: 
     # ends inside the panels' ends
     t0 = max(float(t.min()), float(t_edge.min())) + ARC_OVERLAP_MM
     t1 = min(float(t.max()), float(t_edge.max())) - ARC_OVERLAP_MM
-    outline = orient(Polygon(film_arc(h.width_mm, z_f, fold_angle_deg(h), d.stack.flexible_mm, ARC_OVERLAP_MM)),
-                     sign=1.0)
+    outline = orient(
+        Polygon(film_arc(h.width_mm, z_f, fold_angle_deg(h), d.stack.flexible_mm, ARC_OVERLAP_MM)), sign=1.0
+    )
     sheet = CrossSection([np.asarray(outline.exterior.coords)[:-1]]).extrude(t1 - t0)  # (s, z), along t
     place = np.eye(4)
     place[:3, 0] = (n[0], n[1], 0.0)
@@ -185,7 +189,9 @@ def servo_solid(d: CrawlerDesign) -> Manifold:
     length, width, height = s.case_mm
     case = Manifold.cube((length, width, height)).translate((s.case_x_mm[0], -width / 2.0, 0.0))
     low = min(height, s.output_face_mm - s.horn_thickness_mm) - 0.1
-    horn = Manifold.cylinder(s.output_face_mm - low, s.horn_diameter_mm / 2.0, -1.0, HORN_SEGMENTS).translate((0, 0, low))
+    horn = Manifold.cylinder(s.output_face_mm - low, s.horn_diameter_mm / 2.0, -1.0, HORN_SEGMENTS).translate(
+        (0, 0, low)
+    )
     return case + horn
 
 
@@ -226,8 +232,9 @@ def fold_model(d: CrawlerDesign, horns: HornSet, fin_frame) -> FoldModel:
     # fin servo on the front wall's outer face, where the wall's holes put it
     w = d.arm.width_mm
     wall = moves["front wall"]
-    wx, wy = locate([c for c in arm_part.circles if c.y > w / 2.0], [(-hx, hy) for hx, hy in s.mount_holes],
-                    s.mount_hole_mm)
+    wx, wy = locate(
+        [c for c in arm_part.circles if c.y > w / 2.0], [(-hx, hy) for hx, hy in s.mount_holes], s.mount_hole_mm
+    )
     m = to_body @ wall
     fin_origin = _apply(m, (wx, wy, lam))
     fin_axis = m[:3, :3] @ np.array([0.0, 0.0, 1.0])
@@ -239,30 +246,56 @@ def fold_model(d: CrawlerDesign, horns: HornSet, fin_frame) -> FoldModel:
     plate_frame = frame(joint, span / np.linalg.norm(span), -fin_axis)
     mount = fin_mount_plate(d, "left")
     mount_panels = panels(mount)
-    out.append(FoldedPart("fin-mount-left", "laminate",
-                          _mesh(Manifold.batch_boolean([slab(p, lam / 2.0, lam) for p in mount_panels], OpType.Add),
-                                plate_frame), preview([(p, plate_frame) for p in mount_panels], lam / 2.0, lam)))
+    out.append(
+        FoldedPart(
+            "fin-mount-left",
+            "laminate",
+            _mesh(Manifold.batch_boolean([slab(p, lam / 2.0, lam) for p in mount_panels], OpType.Add), plate_frame),
+            preview([(p, plate_frame) for p in mount_panels], lam / 2.0, lam),
+        )
+    )
     fin_place = np.eye(4)
     fin_place[:3, :3], fin_place[:3, 3] = F, joint
     fin_panels = panels(fin_part(d.fin_outline(), d.stack_model(), "fin-left", ""))
-    out.append(FoldedPart("fin-left", "fin", _mesh(Manifold.batch_boolean(
-        [slab(p, -lam / 2.0, lam) for p in fin_panels], OpType.Add), fin_place),
-        preview([(p, fin_place) for p in fin_panels], -lam / 2.0, lam)))
+    out.append(
+        FoldedPart(
+            "fin-left",
+            "fin",
+            _mesh(Manifold.batch_boolean([slab(p, -lam / 2.0, lam) for p in fin_panels], OpType.Add), fin_place),
+            preview([(p, fin_place) for p in fin_panels], -lam / 2.0, lam),
+        )
+    )
     link_dir = plate_frame[:3, :3] @ np.array([0.0, -1.0, 0.0])  # the plate's link runs along its -y (body.py)
     fin_horn = frame(joint - fin_axis * (spec.plate_mm + 1.5 * lam), link_dir, fin_axis)
     # servos and horns
     solids = {h.joint: h.solid for h in horns.parts if h.joint in JOINTS}
     flange = {j: [(flange_outline(spec, link.handed(JOINT_HAND[j])), np.eye(4))] for j in ("base_left", "fin_left")}
-    out += [FoldedPart("servo-base_left", "servo", _mesh(servo, base)),
-            FoldedPart("servo-fin_left", "servo", _mesh(servo, fin_servo)),
-            FoldedPart("horn-base_left", "horn", _mesh(solids["base_left"], base_horn),
-                       preview(flange["base_left"], 0.0, spec.plate_mm, base_horn)),
-            FoldedPart("horn-fin_left", "horn", _mesh(solids["fin_left"], fin_horn),
-                       preview(flange["fin_left"], 0.0, spec.plate_mm, fin_horn))]
-    pins = {"base_left": (_pin(horns, "base_left", base_horn, spec.plate_mm),
-                          _apply(to_body, (*index_hole(arm_part, link.index_hole_mm), 0.0))),
-            "fin_left": (_pin(horns, "fin_left", fin_horn, spec.plate_mm),
-                         _apply(plate_frame, (*index_hole(mount, link.index_hole_mm), 1.5 * lam)))}
+    out += [
+        FoldedPart("servo-base_left", "servo", _mesh(servo, base)),
+        FoldedPart("servo-fin_left", "servo", _mesh(servo, fin_servo)),
+        FoldedPart(
+            "horn-base_left",
+            "horn",
+            _mesh(solids["base_left"], base_horn),
+            preview(flange["base_left"], 0.0, spec.plate_mm, base_horn),
+        ),
+        FoldedPart(
+            "horn-fin_left",
+            "horn",
+            _mesh(solids["fin_left"], fin_horn),
+            preview(flange["fin_left"], 0.0, spec.plate_mm, fin_horn),
+        ),
+    ]
+    pins = {
+        "base_left": (
+            _pin(horns, "base_left", base_horn, spec.plate_mm),
+            _apply(to_body, (*index_hole(arm_part, link.index_hole_mm), 0.0)),
+        ),
+        "fin_left": (
+            _pin(horns, "fin_left", fin_horn, spec.plate_mm),
+            _apply(plate_frame, (*index_hole(mount, link.index_hole_mm), 1.5 * lam)),
+        ),
+    }
     right = [p.mirrored() for p in out if "left" in p.name]
     joints = LimbJoints(np.array([sx, sy, z_link]), np.array([0.0, 0.0, 1.0]), joint, fin_axis, F)
     return FoldModel(tuple(out + right), joints, pins)

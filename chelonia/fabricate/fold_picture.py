@@ -1,5 +1,6 @@
 """A picture of the fold model: every part's triangles shaded by their facing, drawn with
 matplotlib's 3-D axes off screen (Agg), equal scale on all axes."""
+
 from __future__ import annotations
 
 import io
@@ -13,8 +14,12 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
 from chelonia.fabricate.fold_model import FoldModel  # noqa: E402
 
-COLOURS = {"laminate": (0.85, 0.72, 0.50), "fin": (0.35, 0.60, 0.80), "servo": (0.25, 0.25, 0.28),
-           "horn": (0.90, 0.45, 0.20)}
+COLOURS = {
+    "laminate": (0.85, 0.72, 0.50),
+    "fin": (0.35, 0.60, 0.80),
+    "servo": (0.25, 0.25, 0.28),
+    "horn": (0.90, 0.45, 0.20),
+}
 LIGHT = np.array([0.4, -0.5, 0.77])
 
 

@@ -1,4 +1,5 @@
 """The printed parts of a design: the four horns and the coupon, and the print plate with its estimate."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -21,18 +22,32 @@ class Prints:
 
     def table(self) -> list[dict[str, Any]]:
         """One row per file to print: the plate of four horns and the coupon (and each horn alone)."""
-        rows = [{"file": PLATE_FILE, "what": f"the four horns on one {BED_MM[0]:g} x {BED_MM[1]:g} mm bed",
-                 "volume_mm3": self.plate_volume_mm3, "print_min": print_minutes(self.plate_volume_mm3)}]
+        rows = [
+            {
+                "file": PLATE_FILE,
+                "what": f"the four horns on one {BED_MM[0]:g} x {BED_MM[1]:g} mm bed",
+                "volume_mm3": self.plate_volume_mm3,
+                "print_min": print_minutes(self.plate_volume_mm3),
+            }
+        ]
         for p in self.horns.parts:
             what = "fit-test coupon: print first" if p.joint == "coupon" else f"the {p.joint} horn alone"
-            rows.append({"file": f"horns/{p.file}", "what": what, "volume_mm3": p.volume_mm3,
-                         "print_min": print_minutes(p.volume_mm3)})
+            rows.append(
+                {
+                    "file": f"horns/{p.file}",
+                    "what": what,
+                    "volume_mm3": p.volume_mm3,
+                    "print_min": print_minutes(p.volume_mm3),
+                }
+            )
         return rows
 
     @staticmethod
     def estimate_note() -> str:
-        return (f"Print times are for {SETTINGS_TEXT}, in PLA, heat-up excluded (add a few minutes per print); "
-                "the estimate follows PrusaSlicer's own for these parts to within 15 %.")
+        return (
+            f"Print times are for {SETTINGS_TEXT}, in PLA, heat-up excluded (add a few minutes per print); "
+            "the estimate follows PrusaSlicer's own for these parts to within 15 %."
+        )
 
 
 def render_prints(d: CrawlerDesign) -> Prints:

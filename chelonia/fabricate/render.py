@@ -3,6 +3,7 @@
 Everything is written into a temporary folder beside the target and renamed into place; a failed
 render (a check that fails, a bad parameter, an exception) leaves nothing behind.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -46,20 +47,31 @@ def fin_letter(d: CrawlerDesign) -> str:
     return LETTERS.get(d.fin.shape, "X")
 
 
-def _render_sheets(d: CrawlerDesign, fin_rivets: int = len(mount.RIVETS), write: bool = True
-                   ) -> tuple[list[SheetRender], list[SheetRender]]:
+def _render_sheets(
+    d: CrawlerDesign, fin_rivets: int = len(mount.RIVETS), write: bool = True
+) -> tuple[list[SheetRender], list[SheetRender]]:
     """The body's sheets and the fin pair's, each fin on fin_rivets rivets (one sheet each unless nested
     on stock too small for one); without `write`, their paths and checks but not the files' bytes."""
     bed = (d.cut.bed_width_mm, d.cut.bed_height_mm)
     fin = d.fin_outline()
 
     def render_all(sheets, title):
-        return [render_sheet(s, d.cut.kerf_mm, d.hinge.min_ligament_mm, bed,
-                             f"{title}{'' if len(sheets) == 1 else ', sheet ' + str(i + 1)} — all layers", write)
-                for i, s in enumerate(sheets)]
+        return [
+            render_sheet(
+                s,
+                d.cut.kerf_mm,
+                d.hinge.min_ligament_mm,
+                bed,
+                f"{title}{'' if len(sheets) == 1 else ', sheet ' + str(i + 1)} — all layers",
+                write,
+            )
+            for i, s in enumerate(sheets)
+        ]
 
-    return (render_all(body_sheets(d), f"chelonia body {d.body_tag}"),
-            render_all(fin_sheets(d, fin_letter(d), fin_rivets), f"chelonia fins {fin.name} ({d.tag})"))
+    return (
+        render_all(body_sheets(d), f"chelonia body {d.body_tag}"),
+        render_all(fin_sheets(d, fin_letter(d), fin_rivets), f"chelonia fins {fin.name} ({d.tag})"),
+    )
 
 
 def outline_dxf(parts: list[Part], kerf_mm: float) -> bytes:
@@ -69,29 +81,35 @@ def outline_dxf(parts: list[Part], kerf_mm: float) -> bytes:
     return dxf_bytes(outline_paths(shapes, circles, kerf_mm))
 
 
-def mass_estimate(d: CrawlerDesign, body: list[SheetRender], fins: list[SheetRender], horns_g: float
-                  ) -> dict[str, float]:
+def mass_estimate(
+    d: CrawlerDesign, body: list[SheetRender], fins: list[SheetRender], horns_g: float
+) -> dict[str, float]:
     """The mass budget from the rendered parts and the horns' solid volume."""
     laminate = sum(p.laminate.mass_g() for r in body + fins for p in r.sheet.parts)
     return {k: round(v, 2) for k, v in mass_budget(d, laminate, horns_g).items()}
 
 
 def _checks(render: SheetRender) -> list[dict[str, Any]]:
-    return [{"name": c.name, "ok": c.ok, "detail": c.detail, "where": [list(w) for w in c.where]}
-            for c in render.checks]
+    return [
+        {"name": c.name, "ok": c.ok, "detail": c.detail, "where": [list(w) for w in c.where]} for c in render.checks
+    ]
 
 
 def mount_checks(d: CrawlerDesign) -> list[dict[str, Any]]:
     """What the cut files can build of the fin's attitude: the fin-mount plate holds the fin flat."""
     ok = d.fin.pitch_deg == 0
-    detail = ("the fin rivets flat to its mount plate (0 deg)" if ok else
-              f"fin.pitch_deg = {d.fin.pitch_deg:g}: the cut files hold the fin flat on its mount plate (0 deg) and "
-              f"no pitched mount is generated, so this fin cannot be built as simulated")
+    detail = (
+        "the fin rivets flat to its mount plate (0 deg)"
+        if ok
+        else f"fin.pitch_deg = {d.fin.pitch_deg:g}: the cut files hold the fin flat on its mount plate (0 deg) and "
+        f"no pitched mount is generated, so this fin cannot be built as simulated"
+    )
     return [{"name": "fin pitch", "ok": ok, "detail": detail, "where": []}]
 
 
-def render_files(d: CrawlerDesign, force: bool = False, body_unchanged_from: str | None = None
-                 ) -> tuple[dict[str, bytes], dict[str, Any]]:
+def render_files(
+    d: CrawlerDesign, force: bool = False, body_unchanged_from: str | None = None
+) -> tuple[dict[str, bytes], dict[str, Any]]:
     """Every artifact of a design as bytes, and the summary that goes into design.json."""
     morphology = morphology_of(d)
     loads = check_loads(d, morphology)
@@ -101,8 +119,11 @@ def render_files(d: CrawlerDesign, force: bool = False, body_unchanged_from: str
     mount = mount_checks(d)
     failures += [c["detail"] for c in mount if not c["ok"]]
     if failures and not force:
-        raise CheckError(failures[0] + (f" (and {len(failures) - 1} more)" if len(failures) > 1 else "")
-                         + "; use --force to write the files anyway")
+        raise CheckError(
+            failures[0]
+            + (f" (and {len(failures) - 1} more)" if len(failures) > 1 else "")
+            + "; use --force to write the files anyway"
+        )
     files: dict[str, bytes] = {}
     for folder, r in placed:
         for name, data in r.files.items():
@@ -119,13 +140,18 @@ def render_files(d: CrawlerDesign, force: bool = False, body_unchanged_from: str
     mass = mass_estimate(d, body, fins, horns.mass_g)
     files["BUILD.md"] = build_md(d, body, fins, prints, loads, mass, body_unchanged_from).encode("utf-8")
     summary = {
-        "checks": {**{folder.replace("/sheet-", "-"): _checks(r) for folder, r in placed}, "horns": horns.checks(),
-                   "loads": loads.checks(), "mount": mount},
+        "checks": {
+            **{folder.replace("/sheet-", "-"): _checks(r) for folder, r in placed},
+            "horns": horns.checks(),
+            "loads": loads.checks(),
+            "mount": mount,
+        },
         "mass": mass,
         "cut_time_s": round(sum(e.seconds for _, r in placed for e in r.effort), 1),
         "fin": d.fin_outline().summary(),
-        "sheets": {f"{folder.replace('/sheet-', '-')}_mm": [round(v, 3) for v in r.sheet.size_mm]
-                   for folder, r in placed},
+        "sheets": {
+            f"{folder.replace('/sheet-', '-')}_mm": [round(v, 3) for v in r.sheet.size_mm] for folder, r in placed
+        },
     }
     return files, summary
 
@@ -150,4 +176,3 @@ def render(d: CrawlerDesign, home: Path, force: bool = False, body_unchanged_fro
     replace_folder(target, files)
     artifacts["design.json"] = hashlib.sha256(files["design.json"]).hexdigest()
     return Rendered(d.tag, target, artifacts, summary["checks"], summary["mass"], summary["cut_time_s"])
-

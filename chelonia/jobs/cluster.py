@@ -6,6 +6,7 @@ iteration record, and the client commits them before it sends the next. A task i
 of what it is sent, so a task lost with its worker is simply computed again on another one (Dask
 reschedules it); a lost worker costs at most one iteration of one run.
 """
+
 from __future__ import annotations
 
 from typing import Any, Callable, Hashable
@@ -37,8 +38,13 @@ def connect(address: str, timeout_s: float = 10.0):
         raise UserError(f"--scheduler {address}: cannot connect ({e})") from None
 
 
-def drive(client, starts: dict[Hashable, tuple[Any, Any]], step: Callable[[Any, Any], Any],
-          commit: Callable[[Hashable, Any], Any], tick: Callable[[], None] | None = None) -> None:
+def drive(
+    client,
+    starts: dict[Hashable, tuple[Any, Any]],
+    step: Callable[[Any, Any], Any],
+    commit: Callable[[Hashable, Any], Any],
+    tick: Callable[[], None] | None = None,
+) -> None:
     """For each key with (job, state) in `starts`, compute `step(job, state)` on the cluster, hand the
     result to `commit(key, result)` here, which returns the next state (DONE when the key is done),
     and go on until every key is done. Outstanding tasks are cancelled however this ends."""
@@ -59,8 +65,10 @@ def drive(client, starts: dict[Hashable, tuple[Any, Any]], step: Callable[[Any, 
             try:
                 result = fut.result()
             except Exception as e:  # the task failed on every worker it was given to (KilledWorker, ...)
-                raise UserError(f"run {key}: the cluster could not run it ({type(e).__name__}: {e}); resume it "
-                                f"with `chelonia learn --resume {key}`") from None
+                raise UserError(
+                    f"run {key}: the cluster could not run it ({type(e).__name__}: {e}); resume it "
+                    f"with `chelonia learn --resume {key}`"
+                ) from None
             nxt = commit(key, result)
             if tick:
                 tick()

@@ -17,6 +17,7 @@ ones, tell the recorded score), which leaves the sampler exactly where the unint
 it. A candidate is recorded once, in one transaction, when its score is known; the runs of a
 candidate interrupted while learning are found again by design, environment and seed and resumed.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -81,12 +82,17 @@ def parse_vary(item: str) -> Dimension:
     key, eq, rng = item.partition("=")
     key = key.strip()
     section, _, name = key.partition(".")
-    fields = {n: (meta, default) for n, meta, default in section_fields(SECTIONS[section])} if section in SECTIONS else {}
-    numbers = sorted(n for n, (_, default) in fields.items()
-                     if isinstance(default, (int, float)) and not isinstance(default, bool))
+    fields = (
+        {n: (meta, default) for n, meta, default in section_fields(SECTIONS[section])} if section in SECTIONS else {}
+    )
+    numbers = sorted(
+        n for n, (_, default) in fields.items() if isinstance(default, (int, float)) and not isinstance(default, bool)
+    )
     if not eq or section not in SECTIONS:
-        raise UserError(f"--vary {item!r}: expected section.name=LO:HI with a number field of the design, "
-                        f"e.g. fin.span_ratio=0.6:1.0")
+        raise UserError(
+            f"--vary {item!r}: expected section.name=LO:HI with a number field of the design, "
+            f"e.g. fin.span_ratio=0.6:1.0"
+        )
     if name not in numbers:
         raise UserError(f"--vary {key}: not a number field of the design; {section} has {', '.join(numbers)}")
     meta, default = fields[name]
@@ -106,8 +112,7 @@ def parse_vary(item: str) -> Dimension:
 
 
 def distributions(dims: list[Dimension]) -> dict[str, BaseDistribution]:
-    return {d.key: IntDistribution(int(d.lo), int(d.hi)) if d.integer else FloatDistribution(d.lo, d.hi)
-            for d in dims}
+    return {d.key: IntDistribution(int(d.lo), int(d.hi)) if d.integer else FloatDistribution(d.lo, d.hi) for d in dims}
 
 
 def candidate_design(start: CrawlerDesign, params: dict[str, float], parent: str, label: str) -> CrawlerDesign:
@@ -130,9 +135,20 @@ def score_of(per_env: dict[str, list[float]], objective: str) -> tuple[float, fl
 
 
 # the study's settings ------------------------------------------------------------------------------
-def study_spec(ledger: Ledger, tag: str, envs: list[str], algo: str, objective: str, budget: int, sessions: int,
-               iterations: int, rollouts: int, seed: int, vary: list[str], pareto: str | None = None
-               ) -> dict[str, Any]:
+def study_spec(
+    ledger: Ledger,
+    tag: str,
+    envs: list[str],
+    algo: str,
+    objective: str,
+    budget: int,
+    sessions: int,
+    iterations: int,
+    rollouts: int,
+    seed: int,
+    vary: list[str],
+    pareto: str | None = None,
+) -> dict[str, Any]:
     """The settings of a new study, every one checked (UserError before anything is written)."""
     lo, hi = BUDGET
     if isinstance(budget, bool) or not isinstance(budget, int) or not lo <= budget <= hi:
@@ -153,11 +169,23 @@ def study_spec(ledger: Ledger, tag: str, envs: list[str], algo: str, objective: 
         raise UserError(f"--vary {', '.join(keys)}: each field once; fin.family is searched already")
     narrowed = {d.key: d for d in dims if d.key in DISCRETE}
     discrete = [narrowed.get(d.key, d) for d in discrete_dimensions()]
-    return {"tag": tag, "envs": envs, "algo": algo, "config": cfg, "objective": objective, "budget": budget,
-            "sessions": sessions, "iterations": iterations, "rollouts": rollouts, "seed": seed,
-            "discrete": [[d.key, d.lo, d.hi] for d in discrete],
-            "vary": [[d.key, d.lo, d.hi] for d in dims if d.key not in DISCRETE],
-            "pareto": parse_pareto(pareto), "startup_trials": startup_trials(budget), "optuna": optuna.__version__}
+    return {
+        "tag": tag,
+        "envs": envs,
+        "algo": algo,
+        "config": cfg,
+        "objective": objective,
+        "budget": budget,
+        "sessions": sessions,
+        "iterations": iterations,
+        "rollouts": rollouts,
+        "seed": seed,
+        "discrete": [[d.key, d.lo, d.hi] for d in discrete],
+        "vary": [[d.key, d.lo, d.hi] for d in dims if d.key not in DISCRETE],
+        "pareto": parse_pareto(pareto),
+        "startup_trials": startup_trials(budget),
+        "optuna": optuna.__version__,
+    }
 
 
 def startup_trials(budget: int) -> int:
@@ -174,8 +202,11 @@ def study_id_for(spec: dict[str, Any]) -> str:
 def dimensions(spec: dict[str, Any]) -> list[Dimension]:
     """The study's search box: the family, the discrete choices (none in a study recorded before they
     were searched) and the --vary fields, in that order (the order replay asks them in)."""
-    return (family_dimensions() + [Dimension(k, lo, hi, integer=True) for k, lo, hi in spec.get("discrete", [])]
-            + [Dimension(k, lo, hi, isinstance(field_of(k)[1], int)) for k, lo, hi in spec["vary"]])
+    return (
+        family_dimensions()
+        + [Dimension(k, lo, hi, integer=True) for k, lo, hi in spec.get("discrete", [])]
+        + [Dimension(k, lo, hi, isinstance(field_of(k)[1], int)) for k, lo, hi in spec["vary"]]
+    )
 
 
 # the outer loop ------------------------------------------------------------------------------------
@@ -183,9 +214,15 @@ class Study:
     """One co-design study on a home folder: `continue_()` replays what is recorded, then proposes,
     makes, learns and scores candidates until the budget is spent."""
 
-    def __init__(self, home: Path, study_id: str, workers: int = 1,
-                 display: Callable[[list[str]], Any] | None = None,
-                 on_candidate: Callable[[Candidate], None] | None = None, scheduler: str | None = None):
+    def __init__(
+        self,
+        home: Path,
+        study_id: str,
+        workers: int = 1,
+        display: Callable[[list[str]], Any] | None = None,
+        on_candidate: Callable[[Candidate], None] | None = None,
+        scheduler: str | None = None,
+    ):
         check_count("--workers", workers)
         self.home = Path(home)
         self.id = study_id
@@ -198,9 +235,10 @@ class Study:
         self.spec = self.row["spec"]
         self.dists = distributions(dimensions(self.spec))
         optuna.logging.set_verbosity(optuna.logging.WARNING)
-        self.optuna = optuna.create_study(direction="maximize",
-                                          sampler=optuna.samplers.TPESampler(
-                                              n_startup_trials=self.spec["startup_trials"], seed=self.spec["seed"]))
+        self.optuna = optuna.create_study(
+            direction="maximize",
+            sampler=optuna.samplers.TPESampler(n_startup_trials=self.spec["startup_trials"], seed=self.spec["seed"]),
+        )
         start = self._start_params()
         if start is not None:
             self.optuna.enqueue_trial(start)
@@ -237,8 +275,10 @@ class Study:
     def _replay(self, c: Candidate) -> None:
         trial = self.optuna.ask(self.dists)
         if trial.params != c.params:
-            raise UserError(f"study {self.id}: candidate {c.n} does not replay (recorded with optuna "
-                            f"{self.spec.get('optuna')}, this is {optuna.__version__}); start a new study")
+            raise UserError(
+                f"study {self.id}: candidate {c.n} does not replay (recorded with optuna "
+                f"{self.spec.get('optuna')}, this is {optuna.__version__}); start a new study"
+            )
         self._tell(trial, c)
 
     def _tell(self, trial: optuna.Trial, c: Candidate) -> None:
@@ -267,8 +307,18 @@ class Study:
         with Ledger(self.home) as led:
             secondary = measure(made.rendered.mass["total_g"], made.rendered.cut_time_s, led, run_ids)
             if invalid:
-                c = Candidate(n, params, tag, parent, None, None, f"the final mean policy made no valid trial in "
-                              f"run {', '.join(invalid)}", run_ids, per_env, secondary)
+                c = Candidate(
+                    n,
+                    params,
+                    tag,
+                    parent,
+                    None,
+                    None,
+                    f"the final mean policy made no valid trial in run {', '.join(invalid)}",
+                    run_ids,
+                    per_env,
+                    secondary,
+                )
             else:
                 score, err = score_of(per_env, self.spec["objective"])
                 c = Candidate(n, params, tag, parent, score, err, None, run_ids, per_env, secondary)
@@ -308,15 +358,24 @@ class Study:
         sp = self.spec
         seeds = seeds if seeds is not None else search_seeds(sp)
         claimed = {rid for c in done for rid in c.runs}
-        mine = [r for r in led.runs(tag) if r["created"] >= self.row["created"] and r["id"] not in claimed
-                and r["algo"] == sp["algo"] and r["config"] == sp["config"] and r["iterations"] == sp["iterations"]
-                and r["rollouts"] == sp["rollouts"] and r.get("sim_version") == model_version(r["env"])]
+        mine = [
+            r
+            for r in led.runs(tag)
+            if r["created"] >= self.row["created"]
+            and r["id"] not in claimed
+            and r["algo"] == sp["algo"]
+            and r["config"] == sp["config"]
+            and r["iterations"] == sp["iterations"]
+            and r["rollouts"] == sp["rollouts"]
+            and r.get("sim_version") == model_version(r["env"])
+        ]
         ids = []
         for env in sp["envs"]:
             for seed in seeds:
                 found = [r["id"] for r in mine if r["env"] == env and r["seed"] == seed]
-                ids += found[:1] or create_runs(led, tag, env, sp["algo"], seed, 1, sp["iterations"], sp["rollouts"],
-                                                sp["config"])
+                ids += found[:1] or create_runs(
+                    led, tag, env, sp["algo"], seed, 1, sp["iterations"], sp["rollouts"], sp["config"]
+                )
         return ids
 
 
@@ -325,12 +384,23 @@ def search_seeds(spec: dict[str, Any]) -> range:
     return range(spec["seed"], spec["seed"] + spec["sessions"])
 
 
-def create_study(home: Path, tag: str, envs: list[str], algo: str, objective: str, budget: int, sessions: int,
-                 iterations: int, rollouts: int, seed: int, vary: list[str], pareto: str | None = None) -> str:
+def create_study(
+    home: Path,
+    tag: str,
+    envs: list[str],
+    algo: str,
+    objective: str,
+    budget: int,
+    sessions: int,
+    iterations: int,
+    rollouts: int,
+    seed: int,
+    vary: list[str],
+    pareto: str | None = None,
+) -> str:
     """Check the settings and record a new study; its id."""
     with Ledger(home) as led:
-        spec = study_spec(led, tag, envs, algo, objective, budget, sessions, iterations, rollouts, seed, vary,
-                          pareto)
+        spec = study_spec(led, tag, envs, algo, objective, budget, sessions, iterations, rollouts, seed, vary, pareto)
         study_id = study_id_for(spec)
         studies.add_study(led, study_id, spec)
     return study_id
@@ -339,4 +409,3 @@ def create_study(home: Path, tag: str, envs: list[str], algo: str, objective: st
 def best(cands: list[Candidate]) -> Candidate | None:
     scored = [c for c in cands if c.feasible]
     return max(scored, key=lambda c: (c.score, -c.n)) if scored else None
-

@@ -1,4 +1,5 @@
 """The design job: build a design from options, render it, register it."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -36,8 +37,9 @@ def parse_point(text: str | None, option: str) -> tuple[float, float] | None:
     except ValueError:
         x = y = math.nan
     if not (math.isfinite(x) and math.isfinite(y)):
-        raise UserError(f"{option} {text!r}: expected X,Y, two finite numbers in the file's own coordinates, "
-                        f"e.g. 0,12.5")
+        raise UserError(
+            f"{option} {text!r}: expected X,Y, two finite numbers in the file's own coordinates, e.g. 0,12.5"
+        )
     return (x, y)
 
 
@@ -55,10 +57,15 @@ def stock_sets(text: str | None) -> list[str]:
     return [f"cut.stock_width_mm={sizes[0]:g}", f"cut.stock_height_mm={sizes[1]:g}"]
 
 
-def build_design(base: Path | None = None, sets: list[str] | None = None, fin: str | None = None,
-                 parent: str | None = None, label: str | None = None,
-                 fin_root: tuple[float, float] | None = None, fin_tip: tuple[float, float] | None = None
-                 ) -> CrawlerDesign:
+def build_design(
+    base: Path | None = None,
+    sets: list[str] | None = None,
+    fin: str | None = None,
+    parent: str | None = None,
+    label: str | None = None,
+    fin_root: tuple[float, float] | None = None,
+    fin_tip: tuple[float, float] | None = None,
+) -> CrawlerDesign:
     d = CrawlerDesign.from_toml(base) if base else CrawlerDesign()
     if sets:
         d = d.with_updates(parse_assignments(sets))
@@ -76,11 +83,18 @@ class NewDesign:
 
     def summary(self) -> dict[str, Any]:
         r = self.rendered
-        return {"tag": r.tag, "label": self.design.label, "parent": self.design.parent,
-                "folder": str(r.folder), "files": {p: str(r.folder / p) for p in r.artifacts},
-                "body_unchanged_from": self.body_unchanged_from,
-                "checks_ok": all(c["ok"] for group in r.checks.values() for c in group),
-                "mass_g": r.mass["total_g"], "fin": self.design.fin.shape, "lineage_kept": self.lineage_kept}
+        return {
+            "tag": r.tag,
+            "label": self.design.label,
+            "parent": self.design.parent,
+            "folder": str(r.folder),
+            "files": {p: str(r.folder / p) for p in r.artifacts},
+            "body_unchanged_from": self.body_unchanged_from,
+            "checks_ok": all(c["ok"] for group in r.checks.values() for c in group),
+            "mass_g": r.mass["total_g"],
+            "fin": self.design.fin.shape,
+            "lineage_kept": self.lineage_kept,
+        }
 
 
 def new_design(ledger: Ledger, d: CrawlerDesign, force: bool = False) -> NewDesign:
@@ -102,8 +116,9 @@ def new_design(ledger: Ledger, d: CrawlerDesign, force: bool = False) -> NewDesi
     from chelonia.fabricate.render import render  # the whole cut-file toolchain: only when a design is made
 
     rendered = render(d, ledger.home, force=force, body_unchanged_from=same)
-    ledger.add_design(d.tag, d.body_tag, d.label, d.parent, d.to_json()["spec"], d.fin.shape,
-                      str(rendered.folder), rendered.artifacts)
+    ledger.add_design(
+        d.tag, d.body_tag, d.label, d.parent, d.to_json()["spec"], d.fin.shape, str(rendered.folder), rendered.artifacts
+    )
     return NewDesign(d, rendered, same, kept)
 
 

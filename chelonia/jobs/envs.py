@@ -1,5 +1,6 @@
 """Every environment a run can use, by name: the simulator's and the robot. The application shell keeps
 this registry because it is the part that knows both."""
+
 from __future__ import annotations
 
 from typing import Callable

@@ -4,6 +4,7 @@
   interrupted (its run is marked interrupted and resumable) and no queued task starts.
 - A worker whose parent is gone — even by kill -9 — interrupts its task the same way and exits.
 """
+
 from __future__ import annotations
 
 import multiprocessing as mp
@@ -79,12 +80,22 @@ def _stop(pool: ProcessPoolExecutor) -> None:
             p.terminate()
 
 
-def run_in_pool(fn: Callable[..., Any], calls: list[tuple], workers: int, threads: int,
-                tick: Callable[[], None] | None = None, poll_s: float = 0.3) -> list[Any]:
+def run_in_pool(
+    fn: Callable[..., Any],
+    calls: list[tuple],
+    workers: int,
+    threads: int,
+    tick: Callable[[], None] | None = None,
+    poll_s: float = 0.3,
+) -> list[Any]:
     """fn(*args) for each args in `calls` on `workers` spawned processes; the results in order.
     `tick` is called while waiting. A stop (KeyboardInterrupt) stops the workers and is re-raised."""
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                               initializer=_start_worker, initargs=(threads, os.getpid()))
+    pool = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=mp.get_context("spawn"),
+        initializer=_start_worker,
+        initargs=(threads, os.getpid()),
+    )
     try:
         futures: list[Future] = [pool.submit(_task, fn, args) for args in calls]
         while True:
@@ -96,8 +107,10 @@ def run_in_pool(fn: Callable[..., Any], calls: list[tuple], workers: int, thread
         results = [f.result() for f in futures]
     except BrokenProcessPool as e:
         _stop(pool)
-        raise UserError(f"a worker process died ({e}); its runs are interrupted: see `chelonia runs` and resume "
-                        f"them with `chelonia learn --resume RUN`") from None
+        raise UserError(
+            f"a worker process died ({e}); its runs are interrupted: see `chelonia runs` and resume "
+            f"them with `chelonia learn --resume RUN`"
+        ) from None
     except BaseException:
         _stop(pool)
         raise

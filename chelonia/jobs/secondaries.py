@@ -15,6 +15,7 @@ the secondaries are known for every candidate anyway, so the front of any subset
 afterwards, and the replay that resumes a study stays the one it is. The front itself is Optuna's
 (`Study.best_trials` of a multi-objective study holding the candidates as finished trials).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -34,11 +35,14 @@ class Secondary:
     help: str
 
 
-SECONDARIES = {s.name: s for s in (
-    Secondary("mass", "g", "estimated robot mass"),
-    Secondary("laser", "min", "estimated laser time of every sheet"),
-    Secondary("torque", "x stall", "peak joint torque of the learned gait / servo stall torque"),
-)}
+SECONDARIES = {
+    s.name: s
+    for s in (
+        Secondary("mass", "g", "estimated robot mass"),
+        Secondary("laser", "min", "estimated laser time of every sheet"),
+        Secondary("torque", "x stall", "peak joint torque of the learned gait / servo stall torque"),
+    )
+}
 
 
 def parse_pareto(text: str | None) -> list[str]:
@@ -80,7 +84,10 @@ def pareto_front(cands: list[Candidate], names: list[str]) -> list[Candidate]:
     study = optuna.create_study(directions=["maximize"] + ["minimize"] * len(names))
     dist = {"n": IntDistribution(0, max([c.n for c in known], default=0))}
     for c in known:
-        study.add_trial(optuna.trial.create_trial(params={"n": c.n}, distributions=dist,
-                                                  values=[c.score] + [c.secondary[n] for n in names]))
+        study.add_trial(
+            optuna.trial.create_trial(
+                params={"n": c.n}, distributions=dist, values=[c.score] + [c.secondary[n] for n in names]
+            )
+        )
     front = {t.params["n"] for t in study.best_trials} if known else set()
     return [c for c in known if c.n in front]

@@ -6,6 +6,7 @@ curse); the same design learned on sessions the search never used gives an unbia
 ordinary runs in the ledger, made the first time they are asked for and found again (by design,
 medium, seed and budget) the next.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -53,5 +54,13 @@ def winner_on_fresh_seeds(st: Study) -> dict[str, Any] | None:
         return None
     seeds = fresh_seeds(st.spec)
     again = _scored(st, won.tag, seeds)
-    return {"n": won.n, "tag": won.tag, "search": won.score, "search_stderr": won.stderr, "fresh": again["score"],
-            "fresh_stderr": again["stderr"], "seeds": list(seeds), "runs": again["runs"]}
+    return {
+        "n": won.n,
+        "tag": won.tag,
+        "search": won.score,
+        "search_stderr": won.stderr,
+        "fresh": again["score"],
+        "fresh_stderr": again["stderr"],
+        "seeds": list(seeds),
+        "runs": again["runs"],
+    }

@@ -16,6 +16,7 @@ flap folds the same way about its own hinge line.
 
 This module sits below chelonia.model.plan (which reads the front wall's hinge for the fin servo's place).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -75,7 +76,9 @@ def _ends(d: "CrawlerDesign") -> tuple[float, float]:
     past the fin servo's case and its outermost hole with a full ligament."""
     s = profile(d.servo.profile)
     L, lig = d.arm.length_mm, d.hinge.min_ligament_mm
-    x_end = max(L - s.case_x_mm[0] + 3.0, L - min(hx for hx, _ in s.mount_holes) + s.mount_hole_mm / 2.0 + lig + EDGE_MM)
+    x_end = max(
+        L - s.case_x_mm[0] + 3.0, L - min(hx for hx, _ in s.mount_holes) + s.mount_hole_mm / 2.0 + lig + EDGE_MM
+    )
     return link_pattern(s).hub_radius_mm + 4.0, x_end
 
 
@@ -86,9 +89,11 @@ def arm_hinges(d: "CrawlerDesign") -> tuple[Hinge, Hinge, Hinge]:
     gap = hinge_gap_mm(d, WALL_FOLD_DEG)
     x_wall, x_end = _ends(d)
     crease, neck = x_end + gap / 2.0, w / 2.0 - gap / 2.0  # the flap's neck stays inside the wall hinges' gaps
-    return (design_hinge(d, (x_wall - gap, w / 2.0), (x_end + 1.0, w / 2.0), WALL_FOLD_DEG, "front wall"),
-            design_hinge(d, (x_end + 1.0, -w / 2.0), (x_wall - gap, -w / 2.0), WALL_FOLD_DEG, "rear wall"),
-            design_hinge(d, (crease, neck + 1.0), (crease, -neck - 1.0), WALL_FOLD_DEG, "end flap"))
+    return (
+        design_hinge(d, (x_wall - gap, w / 2.0), (x_end + 1.0, w / 2.0), WALL_FOLD_DEG, "front wall"),
+        design_hinge(d, (x_end + 1.0, -w / 2.0), (x_wall - gap, -w / 2.0), WALL_FOLD_DEG, "rear wall"),
+        design_hinge(d, (crease, neck + 1.0), (crease, -neck - 1.0), WALL_FOLD_DEG, "end flap"),
+    )
 
 
 def arm_geometry(d: "CrawlerDesign") -> ArmGeometry:
@@ -121,8 +126,23 @@ def arm_geometry(d: "CrawlerDesign") -> ArmGeometry:
     # v1 + plane below the film, which is where the folded flap has its points v0..v1 from its hinge line
     # (the flap's hinge has the walls' gap and angle, so the same offset)
     y_in, y_out = w / 2.0 + plane - down - c, w / 2.0 + plane + up + c
-    slots = (box(crease + v0 - c, y_in, crease + v1 + c, y_out),
-             box(crease + v0 - c, -y_out, crease + v1 + c, -y_in))
+    slots = (box(crease + v0 - c, y_in, crease + v1 + c, y_out), box(crease + v0 - c, -y_out, crease + v1 + c, -y_in))
     outline = shapely.union_all([top, front_wall, rear_wall, flap, *tabs]).difference(shapely.union_all(slots))
-    return ArmGeometry(outline, x_wall, x_end, wall, rear, gap, crease, neck, flap_half, (v0, v1), tab_end,
-                       slots, up, down, plane, hinges)
+    return ArmGeometry(
+        outline,
+        x_wall,
+        x_end,
+        wall,
+        rear,
+        gap,
+        crease,
+        neck,
+        flap_half,
+        (v0, v1),
+        tab_end,
+        slots,
+        up,
+        down,
+        plane,
+        hinges,
+    )

@@ -12,6 +12,7 @@ How it folds (also in BUILD.md):
 Every part is first planned (outline, holes, hinges, labels: cheap, no laminate) and then cut;
 the design's validation reads the plans to refuse a design whose features would not be cut.
 """
+
 from __future__ import annotations
 
 import functools
@@ -56,16 +57,26 @@ class PartPlan:
     def mirrored(self, name: str) -> "PartPlan":
         """The mirror image across the x axis (y -> -y)."""
         outline = shapely.affinity.scale(self.outline, 1.0, -1.0, origin=(0.0, 0.0))
-        return PartPlan(name, outline, tuple(c.mirrored() for c in self.circles),
-                        tuple(h.mirrored() for h in self.hinges),
-                        tuple(Label(t.x, -t.y, t.height_mm, t.text) for t in self.labels))
+        return PartPlan(
+            name,
+            outline,
+            tuple(c.mirrored() for c in self.circles),
+            tuple(h.mirrored() for h in self.hinges),
+            tuple(Label(t.x, -t.y, t.height_mm, t.text) for t in self.labels),
+        )
 
 
 def sheet_rules(d: "CrawlerDesign") -> SheetRules:
     c = d.cut
-    return SheetRules(gap_mm=c.gap_mm, support_width_mm=c.support_width_mm, spacing_mm=c.spacing_mm,
-                      margin_mm=c.margin_mm, jig_hole_mm=c.jig_hole_mm, jig_inset_mm=c.jig_inset_mm,
-                      max_width_mm=c.bed_width_mm)
+    return SheetRules(
+        gap_mm=c.gap_mm,
+        support_width_mm=c.support_width_mm,
+        spacing_mm=c.spacing_mm,
+        margin_mm=c.margin_mm,
+        jig_hole_mm=c.jig_hole_mm,
+        jig_inset_mm=c.jig_inset_mm,
+        max_width_mm=c.bed_width_mm,
+    )
 
 
 def _bay_stations(a: float, b: float, d: "CrawlerDesign") -> tuple[float, ...]:
@@ -98,20 +109,26 @@ def body_plan(d: "CrawlerDesign") -> PartPlan:
     for side in (1.0, -1.0):
         # servo frame x runs inward (-y on the left), servo frame y runs along +x
         pattern = tuple((hy, -hx) for hx, hy in s.mount_holes)
-        circles += mounting_holes(pattern, s.mount_hole_mm, at=(sx, side * sy), mirror=side < 0,
-                                  role="base-servo hole")
+        circles += mounting_holes(pattern, s.mount_hole_mm, at=(sx, side * sy), mirror=side < 0, role="base-servo hole")
     x0, y0, x1, y1 = p.bay.bounds
     if x1 > x0 and y1 > y0:
-        circles += [Circle(x, y, mount.RIVET_HOLE_MM, "bay rivet hole")
-                    for x in _bay_stations(x0, x1, d) for y in _bay_stations(y0, y1, d)]
+        circles += [
+            Circle(x, y, mount.RIVET_HOLE_MM, "bay rivet hole")
+            for x in _bay_stations(x0, x1, d)
+            for y in _bay_stations(y0, y1, d)
+        ]
     arm = tie_arm_mm(d)
     for yy in (half / 2.0, -half / 2.0):
-        circles += [Circle(p.hinge_x - arm, yy, TIE_HOLE_MM, "tie hole"),
-                    Circle(p.hinge_x + arm, yy, TIE_HOLE_MM, "tie hole")]
+        circles += [
+            Circle(p.hinge_x - arm, yy, TIE_HOLE_MM, "tie hole"),
+            Circle(p.hinge_x + arm, yy, TIE_HOLE_MM, "tie hole"),
+        ]
     outline = p.outline
     # cable slots beside each base servo, toward the middle: past its case and its farthest hole
-    reach = max(s.case_x_mm[1] + CABLE_SLOT_MM,
-                max(hx for hx, _ in s.mount_holes) + s.mount_hole_mm / 2.0 + d.hinge.min_ligament_mm + 2.0)
+    reach = max(
+        s.case_x_mm[1] + CABLE_SLOT_MM,
+        max(hx for hx, _ in s.mount_holes) + s.mount_hole_mm / 2.0 + d.hinge.min_ligament_mm + 2.0,
+    )
     slots = []
     for side in (1.0, -1.0):
         ys = side * (sy - reach)
@@ -158,8 +175,9 @@ def fin_mount_outline(d: "CrawlerDesign"):
 
 def fin_mount_plan(d: "CrawlerDesign", side: str) -> PartPlan:
     """The plate between the fin servo's horn and the fin, in the fin frame (origin on the axis)."""
-    plan = PartPlan(f"fin-mount-{side}", fin_mount_outline(d), fin_mount_holes(d), (),
-                    (Label(8.0, -8.0, 3.0, side[0].upper()),))
+    plan = PartPlan(
+        f"fin-mount-{side}", fin_mount_outline(d), fin_mount_holes(d), (), (Label(8.0, -8.0, 3.0, side[0].upper()),)
+    )
     return plan if side == "left" else plan.mirrored(f"fin-mount-{side}")
 
 
@@ -170,8 +188,13 @@ def body_plans(d: "CrawlerDesign") -> list[PartPlan]:
 
 @functools.lru_cache(maxsize=64)
 def _body_plans(d: "CrawlerDesign") -> tuple[PartPlan, ...]:
-    return (body_plan(d), arm_plan(d, "left"), arm_plan(d, "right"), fin_mount_plan(d, "left"),
-            fin_mount_plan(d, "right"))
+    return (
+        body_plan(d),
+        arm_plan(d, "left"),
+        arm_plan(d, "right"),
+        fin_mount_plan(d, "left"),
+        fin_mount_plan(d, "right"),
+    )
 
 
 def body_parts(d: "CrawlerDesign") -> list[Part]:
@@ -227,13 +250,16 @@ def missing_features(plans: list[PartPlan], min_ligament_mm: float) -> list[tupl
     return out
 
 
-def part_bounds(d: "CrawlerDesign", plans: list[PartPlan] | None = None
-                ) -> dict[str, list[tuple[str, tuple[float, float, float, float]]]]:
+def part_bounds(
+    d: "CrawlerDesign", plans: list[PartPlan] | None = None
+) -> dict[str, list[tuple[str, tuple[float, float, float, float]]]]:
     """(name, bounds) of every part of the body (from `plans`, default the design's) and of the fin
     sheet, from the outlines alone (cheap)."""
     fins = fin_outline_pair(d.fin_outline())
-    return {"body": [(p.name, p.outline.bounds) for p in plans or body_plans(d)],
-            "fins": [(f"fin-{side}", o.polygon.bounds) for side, o in zip(("left", "right"), fins)]}
+    return {
+        "body": [(p.name, p.outline.bounds) for p in plans or body_plans(d)],
+        "fins": [(f"fin-{side}", o.polygon.bounds) for side, o in zip(("left", "right"), fins)],
+    }
 
 
 def sheet_sizes(d: "CrawlerDesign", plans: list[PartPlan] | None = None) -> dict[str, tuple[float, float]]:

@@ -5,6 +5,7 @@ The polyester film is the laminate's neutral layer and does not stretch: across 
 bends on a circular arc of the gap's length, tangent to the panels on both sides. A point of the
 moving panel keeps its distance along the film from the gap's edge and its offset from the film.
 """
+
 from __future__ import annotations
 
 import math
@@ -55,10 +56,14 @@ def hinge_fold(a, b, toward, gap_mm: float, film_z_mm: float, angle_deg: float) 
     # flat (t, s, z) -> folded: t kept; (s, z) -> E + R(th) (s - g/2, z - z_f)
     basis = np.eye(4)
     basis[:2, 0], basis[:2, 1], basis[:2, 3] = u, n, a  # (t, s, z, 1) -> (x, y, z, 1)
-    local = np.array([[1.0, 0.0, 0.0, 0.0],
-                      [0.0, c, -s, e_s - c * g / 2.0 + s * film_z_mm],
-                      [0.0, s, c, e_z - s * g / 2.0 - c * film_z_mm],
-                      [0.0, 0.0, 0.0, 1.0]])
+    local = np.array(
+        [
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, c, -s, e_s - c * g / 2.0 + s * film_z_mm],
+            [0.0, s, c, e_z - s * g / 2.0 - c * film_z_mm],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
     return basis @ local @ np.linalg.inv(basis)
 
 
@@ -82,8 +87,9 @@ def folded_section(h: Hinge, film_z_mm: float, s_mm: float, z_mm: float) -> tupl
     return float(p[1]), float(p[2])
 
 
-def film_arc(gap_mm: float, film_z_mm: float, angle_deg: float, thickness_mm: float, overlap_mm: float,
-             segments: int = 12) -> np.ndarray:
+def film_arc(
+    gap_mm: float, film_z_mm: float, angle_deg: float, thickness_mm: float, overlap_mm: float, segments: int = 12
+) -> np.ndarray:
     """The bent film across the gap as a closed (s, z) outline (K, 2): the arc of the gap's length and
     overlap_mm straight into each panel, thickness_mm thick (segments >= 2)."""
     th = math.radians(angle_deg)

@@ -1,6 +1,7 @@
 """A design's load check: its servos against the fin and arm they carry, and its fin's rivet count
 (the load case and the numbers are in chelonia.model.loads). A design that fails is refused, naming the
 fin size it could carry."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -24,18 +25,30 @@ class LoadReport:
 
     @property
     def ok(self) -> bool:
-        return (self.loads.base_nm <= self.limit_nm and self.loads.fin_nm <= self.limit_nm
-                and self.fin_rivets is not None and self.loads.reach_mm > 0.0)
+        return (
+            self.loads.base_nm <= self.limit_nm
+            and self.loads.fin_nm <= self.limit_nm
+            and self.fin_rivets is not None
+            and self.loads.reach_mm > 0.0
+        )
 
     def checks(self) -> list[dict[str, Any]]:
         L, lim = self.loads, self.limit_nm
-        rows = [("base servo load", L.base_nm <= lim, f"{L.base_nm:.3f} N·m of {lim:.3f} N·m allowed (1/5 of stall)"),
-                ("fin servo load", L.fin_nm <= lim, f"{L.fin_nm:.3f} N·m of {lim:.3f} N·m allowed (1/5 of stall)"),
-                ("fin rivets", self.fin_rivets is not None,
-                 f"{self.fin_rivets or mount.MAX_RIVETS} rivets, the most loaded at "
-                 f"{L.rivet_n[(self.fin_rivets or mount.MAX_RIVETS) - 2]:.2f} N of {RIVET_FORCE_N:.2f} N allowed"),
-                ("fin reaches the ground", L.reach_mm > 0.0,
-                 f"{L.reach_mm:.1f} mm deep at most over the fin joint's range, the body resting on the ground")]
+        rows = [
+            ("base servo load", L.base_nm <= lim, f"{L.base_nm:.3f} N·m of {lim:.3f} N·m allowed (1/5 of stall)"),
+            ("fin servo load", L.fin_nm <= lim, f"{L.fin_nm:.3f} N·m of {lim:.3f} N·m allowed (1/5 of stall)"),
+            (
+                "fin rivets",
+                self.fin_rivets is not None,
+                f"{self.fin_rivets or mount.MAX_RIVETS} rivets, the most loaded at "
+                f"{L.rivet_n[(self.fin_rivets or mount.MAX_RIVETS) - 2]:.2f} N of {RIVET_FORCE_N:.2f} N allowed",
+            ),
+            (
+                "fin reaches the ground",
+                L.reach_mm > 0.0,
+                f"{L.reach_mm:.1f} mm deep at most over the fin joint's range, the body resting on the ground",
+            ),
+        ]
         return [{"name": n, "ok": bool(ok), "detail": t, "where": []} for n, ok, t in rows]
 
 
@@ -81,16 +94,22 @@ def check_loads(d: CrawlerDesign, morphology: Morphology | None = None) -> LoadR
         return report
     L, s = report.loads, planview.servo_of(d)
     if L.reach_mm <= 0.0:
-        raise DesignError(f"fin.span_ratio = {d.fin.span_ratio:g}: the fin does not reach the ground anywhere in "
-                          f"the fin joint's range (arm.fin_up_deg to arm.fin_down_deg), so the robot cannot push "
-                          f"itself; make the fin longer or the arm's reach lower")
+        raise DesignError(
+            f"fin.span_ratio = {d.fin.span_ratio:g}: the fin does not reach the ground anywhere in "
+            f"the fin joint's range (arm.fin_up_deg to arm.fin_down_deg), so the robot cannot push "
+            f"itself; make the fin longer or the arm's reach lower"
+        )
     if L.base_nm > report.limit_nm or L.fin_nm > report.limit_nm:
         joint, need = ("base", L.base_nm) if L.base_nm > report.limit_nm else ("fin", L.fin_nm)
-        why = (f"the fin at its neutral angle asks {need:.3f} N·m of the {joint} servo, over 1/5 of the "
-               f"{s.name}'s {s.stall_torque_nm:g} N·m stall torque")
+        why = (
+            f"the fin at its neutral angle asks {need:.3f} N·m of the {joint} servo, over 1/5 of the "
+            f"{s.name}'s {s.stall_torque_nm:g} N·m stall torque"
+        )
     else:
-        why = (f"the fin's drag would pull its most loaded rivet with {L.rivet_n[-1]:.1f} N even on "
-               f"{mount.MAX_RIVETS} rivets, over the {RIVET_FORCE_N:.2f} N an OLLO rivet is given")
+        why = (
+            f"the fin's drag would pull its most loaded rivet with {L.rivet_n[-1]:.1f} N even on "
+            f"{mount.MAX_RIVETS} rivets, over the {RIVET_FORCE_N:.2f} N an OLLO rivet is given"
+        )
     best = _largest_span_ratio(d)
     bound = f"must be <= {best:g}" if best is not None else "no smaller fin passes either"
     raise DesignError(f"fin.span_ratio = {d.fin.span_ratio:g}: {why}; {bound} (or choose a stronger servo.profile)")
@@ -100,6 +119,8 @@ def report_pad(d: CrawlerDesign, report: LoadReport) -> None:
     """A fin on more than two rivets must be solid around all of them."""
     n = report.fin_rivets or 2
     if n > 2 and not d.fin_outline().polygon.buffer(1e-6).contains(mount.mount_pad(n)):
-        raise DesignError(f"fin.shape = {d.fin.shape}: its load needs {n} rivets, but the outline is not solid "
-                          f"to x = {mount.mount_pad(n).bounds[2]:g} mm within {mount.PAD_HALF_WIDTH_MM:g} mm of the "
-                          f"rivet line")
+        raise DesignError(
+            f"fin.shape = {d.fin.shape}: its load needs {n} rivets, but the outline is not solid "
+            f"to x = {mount.mount_pad(n).bounds[2]:g} mm within {mount.PAD_HALF_WIDTH_MM:g} mm of the "
+            f"rivet line"
+        )

@@ -18,6 +18,7 @@ edge; the rivets carry the prying moment in tension, the one farthest from the e
 allowed force per rivet is what ROBOTIS's own XL-320 horn joint asks of each of its four OLLO rivets
 at the design torque: 0.39 N·m / 5 over 4 rivets at r = 6 mm (XL-320 drawing) = 3.25 N.
 """
+
 from __future__ import annotations
 
 import math
@@ -74,7 +75,7 @@ def prying_tension(force_n: float, centre_x_mm: float, rivet_x: list[float]) -> 
     edge = rivet_x[-1] + mount.EDGE_X_MM
     lever = max(centre_x_mm - edge, 0.0)
     arms = np.array([edge - x for x in rivet_x])
-    return force_n * lever * arms.max() / float(np.sum(arms ** 2)) + force_n / len(rivet_x)
+    return force_n * lever * arms.max() / float(np.sum(arms**2)) + force_n / len(rivet_x)
 
 
 def design_loads(m: Morphology, fin_areal_g_mm2: float) -> Loads:
@@ -96,8 +97,9 @@ def design_loads(m: Morphology, fin_areal_g_mm2: float) -> Loads:
     lever = float(np.sum(area * horizontal) / area.sum()) / 1000.0
     drag = float(sweep.sum())
     centre = float(np.sum(sweep * pts[:, 0]) / drag) if drag > 0 else 0.0
-    rivets = tuple(prying_tension(drag, centre, [x for x, _ in mount.rivets(n)])
-                   for n in range(2, mount.MAX_RIVETS + 1))
+    rivets = tuple(
+        prying_tension(drag, centre, [x for x, _ in mount.rivets(n)]) for n in range(2, mount.MAX_RIVETS + 1)
+    )
     return Loads(float(depth_cm.max() * 10.0), drag, base, edge + weight * lever, rivets, max(reach, 0.0))
 
 

@@ -1,4 +1,5 @@
 """A design turned into the simulator's Morphology: plain numbers and polygons (mm, rad, kg)."""
+
 from __future__ import annotations
 
 import json
@@ -22,8 +23,13 @@ def mass_budget(d: CrawlerDesign, laminate_g: float, horns_g: float) -> dict[str
     """The robot's mass (g) from its laminate and horns, plus four servos and the payload."""
     servos = 4 * planview.servo_of(d).mass_g
     payload = d.payload.controller_mass_g + d.payload.battery_mass_g
-    return {"laminate_g": laminate_g, "servos_g": servos, "horns_g": horns_g, "payload_g": payload,
-            "total_g": laminate_g + servos + horns_g + payload}
+    return {
+        "laminate_g": laminate_g,
+        "servos_g": servos,
+        "horns_g": horns_g,
+        "payload_g": payload,
+        "total_g": laminate_g + servos + horns_g + payload,
+    }
 
 
 def mass_kg(d: CrawlerDesign) -> float:
@@ -41,12 +47,21 @@ def servo_model(d: CrawlerDesign) -> ServoModel:
     prof = planview.servo_of(d)
     drive = prof.drive
     if drive is None:
-        raise DesignError(f"servo.profile = {prof.name}: has no torque data (stall torque, no-load speed, "
-                          f"controller); the simulator cannot drive it")
+        raise DesignError(
+            f"servo.profile = {prof.name}: has no torque data (stall torque, no-load speed, "
+            f"controller); the simulator cannot drive it"
+        )
     unit = math.radians(prof.degrees_per_unit)
-    return ServoModel(prof.name, drive.stall_torque_nm, drive.no_load_rpm * 2.0 * math.pi / 60.0,
-                      drive.stall_current_a, drive.rated_v, d.servo.supply_v or drive.supply_v[1],
-                      drive.margin_units * unit, drive.band_units * unit)
+    return ServoModel(
+        prof.name,
+        drive.stall_torque_nm,
+        drive.no_load_rpm * 2.0 * math.pi / 60.0,
+        drive.stall_current_a,
+        drive.rated_v,
+        d.servo.supply_v or drive.supply_v[1],
+        drive.margin_units * unit,
+        drive.band_units * unit,
+    )
 
 
 def fin_layers(d: CrawlerDesign) -> tuple[tuple[float, float, float], ...]:
@@ -54,8 +69,9 @@ def fin_layers(d: CrawlerDesign) -> tuple[tuple[float, float, float], ...]:
     out = []
     for m in d.stack_model().layers:
         if m.modulus_mpa is None:
-            raise DesignError(f"stack: the {m.name} layer has no elastic data (modulus_mpa); the simulator "
-                              f"needs it to bend the fin")
+            raise DesignError(
+                f"stack: the {m.name} layer has no elastic data (modulus_mpa); the simulator needs it to bend the fin"
+            )
         out.append((m.thickness_mm, m.modulus_mpa, m.poisson))
     return tuple(out)
 
@@ -93,8 +109,12 @@ def morphology_of(d: CrawlerDesign) -> Morphology:
         fin_frame=fin_frame(d.fin.pitch_deg),
         fin_mm=tuple((float(x), float(y)) for x, y in fin.points),
         neutral_rad=(rad(a.fin_neutral_deg), rad(a.fin_neutral_deg), 0.0, 0.0),
-        limits_rad=((-rad(a.fin_down_deg), rad(a.fin_up_deg)), (-rad(a.fin_down_deg), rad(a.fin_up_deg)),
-                    (-rad(a.base_range_deg), rad(a.base_range_deg)), (-rad(a.base_range_deg), rad(a.base_range_deg))),
+        limits_rad=(
+            (-rad(a.fin_down_deg), rad(a.fin_up_deg)),
+            (-rad(a.fin_down_deg), rad(a.fin_up_deg)),
+            (-rad(a.base_range_deg), rad(a.base_range_deg)),
+            (-rad(a.base_range_deg), rad(a.base_range_deg)),
+        ),
         name=d.tag,
         fin_clamp_mm=round(fin_mount_outline(d).bounds[2], 6),  # the mount plate holds the fin up to its end
         fin_layers=fin_layers(d),

@@ -3,6 +3,7 @@
 The CLI (`--set key=value`), TOML design files, validation messages and the parameter reference
 (`chelonia design params`) are all derived from these declarations.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -120,8 +121,10 @@ def validate_section(obj: Any, section: str) -> None:
                 raise _fail(section, f.name, value, meta, "must be a list")
             if meta.max_len is not None and len(value) > meta.max_len:
                 raise _fail(section, f.name, value, meta, f"at most {meta.max_len} values")
-            bad = next((v for v in value if isinstance(v, bool) or not isinstance(v, (int, float))
-                        or not math.isfinite(v)), None)
+            bad = next(
+                (v for v in value if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)),
+                None,
+            )
             if bad is not None:
                 raise _fail(section, f.name, value, meta, f"every value must be a finite number (not {bad!r})")
 

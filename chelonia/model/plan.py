@@ -6,6 +6,7 @@ Each forelimb: a base servo on the plate (shaft vertical) swings the arm fore an
 on the arm's front wall (shaft along the arm's forward direction) raises and lowers the fin, which
 hangs as a vertical paddle in front of it. The right limb is the mirror image of the left.
 """
+
 from __future__ import annotations
 
 import functools
@@ -65,11 +66,27 @@ def plan(d: "CrawlerDesign") -> Plan:
     half, tail_half = b.width_mm / 2.0, b.width_mm * b.tail_width_ratio / 2.0
     x_tail, x_taper = -b.length_mm / 2.0, -b.length_mm / 2.0 + b.tail_length_mm
     x_hinge, x_nose = b.length_mm / 2.0 - b.apex_length_mm, b.length_mm / 2.0
-    plate = Polygon([(x_tail, -tail_half), (x_taper, -half), (x_hinge, -half), (x_hinge, half),
-                     (x_taper, half), (x_tail, tail_half)])
+    plate = Polygon(
+        [
+            (x_tail, -tail_half),
+            (x_taper, -half),
+            (x_hinge, -half),
+            (x_hinge, half),
+            (x_taper, half),
+            (x_tail, tail_half),
+        ]
+    )
     c = min(b.apex_chamfer_mm, b.apex_length_mm - 1.0, half - 1.0)
-    flap = Polygon([(x_hinge, -half), (x_nose - c, -half), (x_nose, -half + c), (x_nose, half - c),
-                    (x_nose - c, half), (x_hinge, half)])
+    flap = Polygon(
+        [
+            (x_hinge, -half),
+            (x_nose - c, -half),
+            (x_nose, -half + c),
+            (x_nose, half - c),
+            (x_nose - c, half),
+            (x_hinge, half),
+        ]
+    )
     s = servo_of(d)
     sx, sy = b.shoulder_x_mm, half - b.shoulder_inset_mm
     length, width, _ = s.case_mm
@@ -115,10 +132,10 @@ def limb_footprints(d: "CrawlerDesign", base_deg: float, arm_length_mm: float | 
     L = d.arm.length_mm if arm_length_mm is None else arm_length_mm
     span = d.fin.span_ratio * d.body.width_mm
     # limb coordinates: (forward offset, outward distance) from the shoulder
-    servo = box(h.fin_servo_offset_mm, L - s.case_x_mm[1], h.fin_servo_offset_mm + s.output_face_mm,
-                L - s.case_x_mm[0])
-    fin = LineString([(h.fin_axis_forward_mm, L + mount.ROOT_X_MM),
-                      (h.fin_axis_forward_mm, L + mount.ROOT_X_MM + span)]).buffer(1.0)
+    servo = box(h.fin_servo_offset_mm, L - s.case_x_mm[1], h.fin_servo_offset_mm + s.output_face_mm, L - s.case_x_mm[0])
+    fin = LineString(
+        [(h.fin_axis_forward_mm, L + mount.ROOT_X_MM), (h.fin_axis_forward_mm, L + mount.ROOT_X_MM + span)]
+    ).buffer(1.0)
     sx, sy = plan(d).shoulder
     q = math.radians(base_deg)
     return [_limb_to_body(shape, q, sx, sy) for shape in (servo, fin)]
@@ -158,4 +175,3 @@ def min_arm_length(d: "CrawlerDesign") -> float:
     while collision_angle(d, L) is not None and L < 400:
         L += 1.0
     return L
-

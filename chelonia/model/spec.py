@@ -3,6 +3,7 @@
 All lengths in mm, angles in degrees. A bad value raises DesignError naming the field, the value
 and the allowed range. The tag is a content hash of the canonical form (label and parent excluded).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -57,34 +58,58 @@ class Arm:
     def __post_init__(self) -> None:
         validate_section(self, "arm")
         if not -self.fin_down_deg <= self.fin_neutral_deg <= self.fin_up_deg:
-            raise DesignError(f"arm.fin_neutral_deg = {self.fin_neutral_deg:g}: must lie within the fin joint's "
-                              f"limits, in [-{self.fin_down_deg:g}, {self.fin_up_deg:g}] deg "
-                              f"(-arm.fin_down_deg to arm.fin_up_deg)")
+            raise DesignError(
+                f"arm.fin_neutral_deg = {self.fin_neutral_deg:g}: must lie within the fin joint's "
+                f"limits, in [-{self.fin_down_deg:g}, {self.fin_up_deg:g}] deg "
+                f"(-arm.fin_down_deg to arm.fin_up_deg)"
+            )
 
 
 @dataclass(frozen=True)
 class Fin:
     shape: str = param("caretta", "-", "fin outline", choices=FIN_SHAPES)
     span_ratio: float = param(0.5, "-", "fin span / body width (all fins scale with the body)", lo=0.2, hi=1.2)
-    family: tuple = param((), "-", "smooth-family parameters (shape = family): "
-                          + ", ".join(family.NAMES), max_len=len(family.BOX),
-                          items=tuple((b.lo, b.hi) for b in family.BOX))
-    outline: tuple = param((), "-", "traced outline (shape = traced): x0, y0, x1, y1, ... in spans "
-                           "from the root", max_len=4000)
-    pitch_deg: float = param(0.0, "deg", "fin plate turned about its span axis on its mount (0: the plate "
-                             "holds the fin joint's axis; + turns the leading edge forward; the cut files build 0 only)",
-                             lo=-60, hi=60)
-    claws: int = param(0, "-", "claws on the leading edge (shape = family): the first n of the loggerhead's",
-                       lo=0, hi=len(FAMILY_CLAWS))
-    scallops: int = param(0, "-", "scallops along the trailing edge (shape = family), the loggerhead's depth "
-                          "over its scalloped stretch", lo=0, hi=MAX_SCALLOPS)
+    family: tuple = param(
+        (),
+        "-",
+        "smooth-family parameters (shape = family): " + ", ".join(family.NAMES),
+        max_len=len(family.BOX),
+        items=tuple((b.lo, b.hi) for b in family.BOX),
+    )
+    outline: tuple = param(
+        (), "-", "traced outline (shape = traced): x0, y0, x1, y1, ... in spans from the root", max_len=4000
+    )
+    pitch_deg: float = param(
+        0.0,
+        "deg",
+        "fin plate turned about its span axis on its mount (0: the plate "
+        "holds the fin joint's axis; + turns the leading edge forward; the cut files build 0 only)",
+        lo=-60,
+        hi=60,
+    )
+    claws: int = param(
+        0,
+        "-",
+        "claws on the leading edge (shape = family): the first n of the loggerhead's",
+        lo=0,
+        hi=len(FAMILY_CLAWS),
+    )
+    scallops: int = param(
+        0,
+        "-",
+        "scallops along the trailing edge (shape = family), the loggerhead's depth over its scalloped stretch",
+        lo=0,
+        hi=MAX_SCALLOPS,
+    )
 
     def __post_init__(self) -> None:
         validate_section(self, "fin")
         for name in ("claws", "scallops"):
             if getattr(self, name) and self.shape != "family":
-                raise DesignError(f"fin.{name} = {getattr(self, name)}: only allowed with fin.shape = family "
-                                  f"(the library's fins carry their own)")
+                raise DesignError(
+                    f"fin.{name} = {getattr(self, name)}: only allowed with fin.shape = family "
+                    f"(the library's fins carry their own)"
+                )
         object.__setattr__(self, "family", tuple(float(v) for v in self.family))
         object.__setattr__(self, "outline", tuple(float(v) for v in self.outline))
         if self.shape == "family":
@@ -107,11 +132,17 @@ class StackSpec:
     flexible_mm: float = param(0.05, "mm", "polyester film (layer 3)", lo=0.012, hi=0.5)
     # paperboard at 50 % RH: machine direction 4-8 GPa, cross direction 1.5-3.5 GPa (Niskanen (ed.), Paper
     # Physics, 2nd ed., 2008): a prior; measure your board (docs/simulator.md) and set it here
-    board_modulus_mpa: float = param(5000.0, "MPa", "poster-board's Young's modulus along the fins' span "
-                                     "(cut the fin sheet with the board's grain along x)", lo=100, hi=20000)
+    board_modulus_mpa: float = param(
+        5000.0,
+        "MPa",
+        "poster-board's Young's modulus along the fins' span (cut the fin sheet with the board's grain along x)",
+        lo=100,
+        hi=20000,
+    )
     board_poisson: float = param(0.3, "-", "poster-board's Poisson's ratio", lo=0.0, hi=0.49)
-    film_modulus_mpa: float = param(4900.0, "MPa", "polyester film's Young's modulus (Mylar bulletin H-37232-3)",
-                                    lo=100, hi=20000)
+    film_modulus_mpa: float = param(
+        4900.0, "MPa", "polyester film's Young's modulus (Mylar bulletin H-37232-3)", lo=100, hi=20000
+    )
 
     def __post_init__(self) -> None:
         validate_section(self, "stack")
@@ -121,14 +152,26 @@ class StackSpec:
         return 2 * self.rigid_mm + 2 * self.adhesive_mm + self.flexible_mm
 
     def model(self) -> Stack:
-        return five_layer(self.rigid_mm, self.adhesive_mm, self.flexible_mm, self.board_modulus_mpa,
-                          self.board_poisson, self.film_modulus_mpa)
+        return five_layer(
+            self.rigid_mm,
+            self.adhesive_mm,
+            self.flexible_mm,
+            self.board_modulus_mpa,
+            self.board_poisson,
+            self.film_modulus_mpa,
+        )
 
 
 @dataclass(frozen=True)
 class HingeSpec:
-    width_mm: float = param(1.5, "mm", "narrowest flexure hinge gap in the rigid layers; a hinge folded further "
-                            "gets the gap its fold angle needs, 2·d·tan(θ/2) (docs/hinges.md)", lo=0.2, hi=6)
+    width_mm: float = param(
+        1.5,
+        "mm",
+        "narrowest flexure hinge gap in the rigid layers; a hinge folded further "
+        "gets the gap its fold angle needs, 2·d·tan(θ/2) (docs/hinges.md)",
+        lo=0.2,
+        hi=6,
+    )
     min_ligament_mm: float = param(1.5, "mm", "narrowest material allowed between two cuts", lo=0.5, hi=5)
 
     def __post_init__(self) -> None:
@@ -137,7 +180,9 @@ class HingeSpec:
 
 @dataclass(frozen=True)
 class CutSpec:
-    kerf_mm: float = param(0.1, "mm", "laser kerf compensated at export (0 leaves it to the laser software)", lo=0, hi=0.5)
+    kerf_mm: float = param(
+        0.1, "mm", "laser kerf compensated at export (0 leaves it to the laser software)", lo=0, hi=0.5
+    )
     gap_mm: float = param(1.5, "mm", "gap the first pass clears around each part", lo=0.3, hi=5)
     support_width_mm: float = param(1.0, "mm", "width of the bridges holding parts until release", lo=0.3, hi=5)
     spacing_mm: float = param(6.0, "mm", "web between neighbouring parts", lo=2, hi=30)
@@ -145,8 +190,13 @@ class CutSpec:
     jig_hole_mm: float = param(5.0, "mm", "jig-pin hole diameter", lo=2, hi=10)
     bed_width_mm: float = param(600.0, "mm", "laser bed width", lo=100, hi=2000)
     bed_height_mm: float = param(400.0, "mm", "laser bed height", lo=100, hi=2000)
-    stock_width_mm: float = param(0.0, "mm", "width of the stock sheets the parts are nested on, as many as "
-                                  "they need (0: one sheet cut to fit the parts)", lo=0, hi=2000)
+    stock_width_mm: float = param(
+        0.0,
+        "mm",
+        "width of the stock sheets the parts are nested on, as many as they need (0: one sheet cut to fit the parts)",
+        lo=0,
+        hi=2000,
+    )
     stock_height_mm: float = param(0.0, "mm", "height of the stock sheets (0: fit the parts)", lo=0, hi=2000)
 
     def __post_init__(self) -> None:
@@ -186,8 +236,14 @@ class Payload:
 
 
 SECTIONS: dict[str, type] = {
-    "body": Body, "arm": Arm, "fin": Fin, "stack": StackSpec, "hinge": HingeSpec,
-    "cut": CutSpec, "servo": ServoSpec, "payload": Payload,
+    "body": Body,
+    "arm": Arm,
+    "fin": Fin,
+    "stack": StackSpec,
+    "hinge": HingeSpec,
+    "cut": CutSpec,
+    "servo": ServoSpec,
+    "payload": Payload,
 }
 # fields added after designs were tagged: left out of the canonical form and the files at their defaults
 LATER_FIELDS = (("fin", "claws"), ("fin", "scallops"))
@@ -251,15 +307,15 @@ class CrawlerDesign:
         return hashlib.sha256((text + str(SPEC_SCHEMA)).encode()).hexdigest()[:12]
 
     def to_json(self) -> dict[str, Any]:
-        return {"schema": SPEC_SCHEMA, "spec": self.lasting_spec(), "label": self.label,
-                "parent": self.parent}
+        return {"schema": SPEC_SCHEMA, "spec": self.lasting_spec(), "label": self.label, "parent": self.parent}
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> "CrawlerDesign":
         schema = data.get("schema", SPEC_SCHEMA)
         if not isinstance(schema, int) or schema > SPEC_SCHEMA:
-            raise DesignError(f"design schema {schema!r}: this chelonia reads schema <= {SPEC_SCHEMA}; "
-                              f"upgrade chelonia to load it")
+            raise DesignError(
+                f"design schema {schema!r}: this chelonia reads schema <= {SPEC_SCHEMA}; upgrade chelonia to load it"
+            )
         spec = data.get("spec", {k: v for k, v in data.items() if k in SECTIONS})
         return cls.from_spec(spec, label=data.get("label") or "", parent=data.get("parent"))
 
@@ -313,8 +369,9 @@ class CrawlerDesign:
                 meta, default = {n: (m, d) for n, m, d in section_fields(SECTIONS[section])}[name]
                 kind = {int: "an integer", float: "a number"}.get(type(default), "")
                 unit = f" ({meta.unit})" if meta.unit != "-" else ""
-                raise DesignError(f"{key} = {text!r}: must be {kind + ' ' if kind else ''}{meta.range_text()}"
-                                  f"{unit}") from None
+                raise DesignError(
+                    f"{key} = {text!r}: must be {kind + ' ' if kind else ''}{meta.range_text()}{unit}"
+                ) from None
         return CrawlerDesign.from_spec(spec, label=self.label, parent=self.parent)
 
     def with_fin(self, name_or_path: str | Path, **import_options: Any) -> "CrawlerDesign":
@@ -328,8 +385,10 @@ class CrawlerDesign:
 
             if not Path(text).suffix and not Path(text).exists():
                 names = [s for s in FIN_SHAPES if s not in ("family", "traced")]
-                raise DesignError(f"--fin {text}: neither a fin of the library ({', '.join(names)}) nor an "
-                                  f"outline file (.dxf, .svg, .csv)")
+                raise DesignError(
+                    f"--fin {text}: neither a fin of the library ({', '.join(names)}) nor an "
+                    f"outline file (.dxf, .svg, .csv)"
+                )
             try:
                 outline = import_outline(Path(text), **import_options)
             except OutlineError as e:
@@ -337,13 +396,18 @@ class CrawlerDesign:
             span = outline.span_mm
             pts = outline.points.copy()
             pts[:, 0] -= mount.ROOT_X_MM
-            spec["fin"] = {"shape": "traced", "span_ratio": span / self.body.width_mm, "family": (),
-                           "outline": tuple(float(v) for v in (pts / span).ravel())}
+            spec["fin"] = {
+                "shape": "traced",
+                "span_ratio": span / self.body.width_mm,
+                "family": (),
+                "outline": tuple(float(v) for v in (pts / span).ravel()),
+            }
         return CrawlerDesign.from_spec(spec, label=self.label, parent=self.parent)
 
     def with_label(self, label: str | None = None, parent: str | None = None) -> "CrawlerDesign":
-        return dataclasses.replace(self, label=self.label if label is None else label,
-                                   parent=self.parent if parent is None else parent)
+        return dataclasses.replace(
+            self, label=self.label if label is None else label, parent=self.parent if parent is None else parent
+        )
 
     # derived --------------------------------------------------------------------------------------
     @property
@@ -384,38 +448,50 @@ def _check_consistency(d: CrawlerDesign) -> None:
     if d.servo.supply_v and drive is not None:
         lo, _, hi = drive.supply_v
         if not lo <= d.servo.supply_v <= hi:
-            raise DesignError(f"servo.supply_v = {d.servo.supply_v:g}: must be in [{lo:g}, {hi:g}] V for the "
-                              f"{d.servo.profile} (or 0 for its recommended {drive.supply_v[1]:g} V)")
+            raise DesignError(
+                f"servo.supply_v = {d.servo.supply_v:g}: must be in [{lo:g}, {hi:g}] V for the "
+                f"{d.servo.profile} (or 0 for its recommended {drive.supply_v[1]:g} V)"
+            )
     if h.width_mm <= 2 * c.kerf_mm:
-        raise DesignError(f"hinge.width_mm = {h.width_mm:g}: must be > 2 x cut.kerf_mm = {2 * c.kerf_mm:g} mm "
-                          f"so the gap survives the kerf")
+        raise DesignError(
+            f"hinge.width_mm = {h.width_mm:g}: must be > 2 x cut.kerf_mm = {2 * c.kerf_mm:g} mm "
+            f"so the gap survives the kerf"
+        )
     if (c.stock_width_mm > 0) != (c.stock_height_mm > 0):
-        raise DesignError(f"cut.stock_height_mm = {c.stock_height_mm:g}: give both stock sides or neither "
-                          f"(cut.stock_width_mm = {c.stock_width_mm:g}); must be > 0 with the width set, 0 without")
+        raise DesignError(
+            f"cut.stock_height_mm = {c.stock_height_mm:g}: give both stock sides or neither "
+            f"(cut.stock_width_mm = {c.stock_width_mm:g}); must be > 0 with the width set, 0 without"
+        )
     if c.gap_mm <= c.kerf_mm:
         raise DesignError(f"cut.gap_mm = {c.gap_mm:g}: must be > cut.kerf_mm = {c.kerf_mm:g} mm")
     if c.margin_mm < c.jig_hole_mm + 4.0:
-        raise DesignError(f"cut.margin_mm = {c.margin_mm:g}: must be >= cut.jig_hole_mm + 4 = "
-                          f"{c.jig_hole_mm + 4:g} mm to hold the jig holes")
+        raise DesignError(
+            f"cut.margin_mm = {c.margin_mm:g}: must be >= cut.jig_hole_mm + 4 = "
+            f"{c.jig_hole_mm + 4:g} mm to hold the jig holes"
+        )
     if b.tail_length_mm + b.apex_length_mm > b.length_mm - 60.0:
-        raise DesignError(f"body.tail_length_mm = {b.tail_length_mm:g}: tail and apex leave less than 60 mm "
-                          f"of plate; must be <= {b.length_mm - 60.0 - b.apex_length_mm:g} mm")
+        raise DesignError(
+            f"body.tail_length_mm = {b.tail_length_mm:g}: tail and apex leave less than 60 mm "
+            f"of plate; must be <= {b.length_mm - 60.0 - b.apex_length_mm:g} mm"
+        )
     span_min = mount.PAD_END_X_MM - mount.ROOT_X_MM + 12.0
     if d.fin_span_mm < span_min:
-        raise DesignError(f"fin.span_ratio = {d.fin.span_ratio:g}: a {d.fin_span_mm:.0f} mm fin cannot carry "
-                          f"the mount; must be >= {math.ceil(span_min / b.width_mm * 1000) / 1000:g} "
-                          f"for body.width_mm = {b.width_mm:g}")
+        raise DesignError(
+            f"fin.span_ratio = {d.fin.span_ratio:g}: a {d.fin_span_mm:.0f} mm fin cannot carry "
+            f"the mount; must be >= {math.ceil(span_min / b.width_mm * 1000) / 1000:g} "
+            f"for body.width_mm = {b.width_mm:g}"
+        )
     thick = d.stack.thickness_mm + d.servo.horn_plate_mm
     if thick > RIVET_GRIP_MM:
         most = (RIVET_GRIP_MM - d.servo.horn_plate_mm - 2 * d.stack.adhesive_mm - d.stack.flexible_mm) / 2
-        raise DesignError(f"stack.rigid_mm = {d.stack.rigid_mm:g}: laminate {d.stack.thickness_mm:g} mm + "
-                          f"horn flange {d.servo.horn_plate_mm:g} mm exceed the {RIVET_GRIP_MM:g} mm grip "
-                          f"of the rivets; must be <= {at_most(most)} mm")
+        raise DesignError(
+            f"stack.rigid_mm = {d.stack.rigid_mm:g}: laminate {d.stack.thickness_mm:g} mm + "
+            f"horn flange {d.servo.horn_plate_mm:g} mm exceed the {RIVET_GRIP_MM:g} mm grip "
+            f"of the rivets; must be <= {at_most(most)} mm"
+        )
 
 
 def at_most(bound: float) -> str:
     """An upper limit as text, rounded down (at a micrometre) so that the shown value is allowed and a
     refused value never looks allowed: 1.675 for 1.675, never 1.68."""
     return f"{math.floor(bound * 1e6 + 1e-6) / 1e6:.6f}".rstrip("0").rstrip(".")
-
-

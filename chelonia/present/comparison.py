@@ -6,6 +6,7 @@ they are different curves. Within a group, runs of the same seed are one experim
 counts once (its first finished run, or its first run when none finished), the others are named as left out. Evaluations count only when complete, once per run and environment (the
 latest complete one; its repeats are averaged per iteration).
 """
+
 from __future__ import annotations
 
 import json
@@ -61,8 +62,9 @@ class Group:
         """(runs, iterations) with NaN where a run has no (valid) value; iterations = the budget."""
         curves = self.curves if curves is None else curves
         n = max([self.iterations, *(len(c) for c in curves)])
-        return np.array([[np.nan if v is None else v for v in c] + [np.nan] * (n - len(c)) for c in curves],
-                        dtype=float).reshape(len(curves), n)
+        return np.array(
+            [[np.nan if v is None else v for v in c] + [np.nan] * (n - len(c)) for c in curves], dtype=float
+        ).reshape(len(curves), n)
 
     def last(self) -> np.ndarray:
         m = self.matrix()
@@ -76,8 +78,12 @@ class Group:
 
     def settings(self) -> dict[str, Any]:
         """Everything that defines the group but the design."""
-        out = {"env": self.env, "algo": self.algo, "budget": f"{self.iterations}x{self.per_iteration}",
-               **{f"{self.algo}.{k}": v for k, v in sorted(self.config.items())}}
+        out = {
+            "env": self.env,
+            "algo": self.algo,
+            "budget": f"{self.iterations}x{self.per_iteration}",
+            **{f"{self.algo}.{k}": v for k, v in sorted(self.config.items())},
+        }
         if self.sim_version:
             out["sim"] = self.sim_version
         return out
@@ -99,8 +105,11 @@ class Comparison:
     def distinguishing(self, g: Group, skip: tuple[str, ...] = ()) -> str:
         """The group's settings that differ between the groups here, e.g. "power · budget=5x21"."""
         settings = g.settings()
-        return " · ".join(f"{k}={settings.get(k, '-')}" if k not in ("env", "algo") else str(settings[k])
-                          for k in self.varying() if k not in skip)
+        return " · ".join(
+            f"{k}={settings.get(k, '-')}" if k not in ("env", "algo") else str(settings[k])
+            for k in self.varying()
+            if k not in skip
+        )
 
     def label(self, g: Group, skip: tuple[str, ...] = ()) -> str:
         """The legend entry: the design's name, the distinguishing settings and the number of sessions."""
@@ -116,8 +125,15 @@ def name_of(d: CrawlerDesign) -> str:
 def group_key(run: dict[str, Any]) -> tuple:
     config = dict(run["config"])
     sim_version = config.pop("sim_version", None) or recorded_version(run)
-    return (run["tag"], run["env"], run["algo"], json.dumps(config, sort_keys=True), run["iterations"],
-            run["rollouts"], sim_version)
+    return (
+        run["tag"],
+        run["env"],
+        run["algo"],
+        json.dumps(config, sort_keys=True),
+        run["iterations"],
+        run["rollouts"],
+        sim_version,
+    )
 
 
 def one_per_seed(runs: list[RunData]) -> tuple[list[RunData], list[RunData]]:
@@ -132,8 +148,9 @@ def one_per_seed(runs: list[RunData]) -> tuple[list[RunData], list[RunData]]:
     return kept, [r for r in runs if chosen[r.row["seed"]] is not r]
 
 
-def complete_evaluations(ledger: Ledger, run_id: str, iterations: int, version: str | None = None
-                         ) -> dict[str, list[float | None]]:
+def complete_evaluations(
+    ledger: Ledger, run_id: str, iterations: int, version: str | None = None
+) -> dict[str, list[float | None]]:
     """env -> mean reward per iteration over the repeats of the latest complete evaluation in that env.
     An evaluation killed part-way (not finished, or fewer results than repeats x iterations) is ignored,
     and so is one in a simulator of another model than `version` (the run's, when it ran in one)."""
@@ -163,8 +180,11 @@ def exploration(ledger: Ledger, run_id: str, iterations: int) -> np.ndarray:
     rows = []
     for k in range(iterations):
         t = np.asarray(thetas.get(k, []), dtype=float)
-        rows.append(np.sqrt(np.mean(t.std(axis=0) ** 2, axis=-1)) if t.ndim == 3 and len(t) > 1
-                    else np.full(t.shape[1] if t.ndim == 3 else 4, np.nan))
+        rows.append(
+            np.sqrt(np.mean(t.std(axis=0) ** 2, axis=-1))
+            if t.ndim == 3 and len(t) > 1
+            else np.full(t.shape[1] if t.ndim == 3 else 4, np.nan)
+        )
     return np.array(rows)
 
 
@@ -172,9 +192,14 @@ def run_data(ledger: Ledger, run: dict[str, Any]) -> RunData | None:
     its = ledger.iterations(run["id"])
     if not its:
         return None
-    return RunData(run, [i["mean_reward"] for i in its], [i["mean_theta"] for i in its], [i["state"] for i in its],
-                   exploration(ledger, run["id"], len(its)),
-                   complete_evaluations(ledger, run["id"], len(its), recorded_version(run)))
+    return RunData(
+        run,
+        [i["mean_reward"] for i in its],
+        [i["mean_theta"] for i in its],
+        [i["state"] for i in its],
+        exploration(ledger, run["id"], len(its)),
+        complete_evaluations(ledger, run["id"], len(its), recorded_version(run)),
+    )
 
 
 def _runs_of(ledger: Ledger, targets: list[str]) -> tuple[list[str], list[dict[str, Any]]]:
@@ -218,17 +243,29 @@ def resolve(ledger: Ledger, targets: list[str]) -> Comparison:
         g = groups.get(key)
         if g is None:
             config = {k: v for k, v in run["config"].items() if k != "sim_version"}
-            g = groups[key] = Group(run["tag"], run["env"], run["algo"], config, run["iterations"], run["rollouts"],
-                                    key[-1])
+            g = groups[key] = Group(
+                run["tag"], run["env"], run["algo"], config, run["iterations"], run["rollouts"], key[-1]
+            )
         g.runs.append(data)
     for g in groups.values():
         g.runs, left_out = one_per_seed(g.runs)
         g.repeats = [r.id for r in left_out]
     if not groups and len(designs) < 2:
-        raise UserError(f"compare: nothing to compare: no run of {', '.join(tags)} has finished an iteration "
-                        f"(start one with `chelonia learn {tags[0]}`)")
-    ordered = sorted(groups.values(), key=lambda g: (g.env, tags.index(g.tag), g.algo, g.iterations, g.rollouts,
-                                                     json.dumps(g.config, sort_keys=True)))
+        raise UserError(
+            f"compare: nothing to compare: no run of {', '.join(tags)} has finished an iteration "
+            f"(start one with `chelonia learn {tags[0]}`)"
+        )
+    ordered = sorted(
+        groups.values(),
+        key=lambda g: (
+            g.env,
+            tags.index(g.tag),
+            g.algo,
+            g.iterations,
+            g.rollouts,
+            json.dumps(g.config, sort_keys=True),
+        ),
+    )
     diffs = []
     for t in tags[1:]:
         against = designs[t].parent if designs[t].parent in designs else tags[0]
@@ -238,12 +275,16 @@ def resolve(ledger: Ledger, targets: list[str]) -> Comparison:
     for g in ordered:
         designs_per_setting.setdefault(json.dumps(g.settings(), sort_keys=True), set()).add(g.tag)
     if len(designs) > 1 and ordered and all(len(t) < 2 for t in designs_per_setting.values()):
-        c.notes.append("no two designs share a configuration (environment, algorithm, config, budget): "
-                       "their curves are shown side by side, not as a like-for-like comparison")
+        c.notes.append(
+            "no two designs share a configuration (environment, algorithm, config, budget): "
+            "their curves are shown side by side, not as a like-for-like comparison"
+        )
     repeats = [rid for g in ordered for rid in g.repeats]
     if repeats:
-        c.notes.append(f"{len(repeats)} run{'s' if len(repeats) > 1 else ''} left out: each repeats the seed of "
-                       f"a run in its group, the same experiment, which counts once ({', '.join(repeats)})")
+        c.notes.append(
+            f"{len(repeats)} run{'s' if len(repeats) > 1 else ''} left out: each repeats the seed of "
+            f"a run in its group, the same experiment, which counts once ({', '.join(repeats)})"
+        )
     if not ordered:
         c.notes.append("no run has finished an iteration: the designs are compared by geometry only")
     return c

@@ -3,6 +3,7 @@ animation (SMIL, no script, no network). The body path comes from the simulator 
 through the environment's `last` result); the belly and fin outlines from the design's morphology,
 placed by the simulator's own kinematic chain (learning.sim.kinematics), the right limb the mirror image of the
 left."""
+
 from __future__ import annotations
 
 import hashlib
@@ -28,8 +29,9 @@ class Crawl:
     reward_cm: float
 
 
-def simulate_crawl(morphology: Morphology, env_name: str, policy: PeriodicPolicy, theta: np.ndarray,
-                   seed_text: str) -> Crawl:
+def simulate_crawl(
+    morphology: Morphology, env_name: str, policy: PeriodicPolicy, theta: np.ndarray, seed_text: str
+) -> Crawl:
     """One rollout of theta (4, J) in a simulator environment; the ground is drawn from seed_text."""
     env = make(env_name, morphology)
     q = policy.trajectories(np.asarray(theta, dtype=float)[None])
@@ -52,8 +54,14 @@ def plate_outlines(m: Morphology) -> tuple[np.ndarray, np.ndarray]:
     """The belly and the apex flap ahead of its hinge, seen from above (P, 2), cm."""
     reach = m.apex_length_mm * np.cos(np.radians(m.apex_upturn_deg))
     half = m.apex_width_mm / 2
-    apex = np.array([[m.apex_hinge_x_mm, -half], [m.apex_hinge_x_mm + reach, -half],
-                     [m.apex_hinge_x_mm + reach, half], [m.apex_hinge_x_mm, half]])
+    apex = np.array(
+        [
+            [m.apex_hinge_x_mm, -half],
+            [m.apex_hinge_x_mm + reach, -half],
+            [m.apex_hinge_x_mm + reach, half],
+            [m.apex_hinge_x_mm, half],
+        ]
+    )
     return np.asarray(m.belly_mm, dtype=float) * MM_TO_CM, apex * MM_TO_CM
 
 
@@ -73,8 +81,10 @@ def crawl_svg(m: Morphology, crawl: Crawl, title: str, colour: str = "#1f77b4") 
     belly, apex = plate_outlines(m)
     frames = []
     for f, pose in enumerate(crawl.path):
-        frames.append([_place(belly, pose), _place(apex, pose)]
-                      + [_place(part[f, :, :2], pose) for part in (left_arm, right_arm, left, right)])
+        frames.append(
+            [_place(belly, pose), _place(apex, pose)]
+            + [_place(part[f, :, :2], pose) for part in (left_arm, right_arm, left, right)]
+        )
     allpts = np.vstack([p for frame in frames for p in frame])
     lo, hi = allpts.min(axis=0) - 3.0, allpts.max(axis=0) + 3.0
     box = f"{lo[0]:.1f} {-hi[1]:.1f} {hi[0] - lo[0]:.1f} {hi[1] - lo[1] + 4:.1f}"
@@ -82,20 +92,25 @@ def crawl_svg(m: Morphology, crawl: Crawl, title: str, colour: str = "#1f77b4") 
 
     def shape(index: int, fill: str, opacity: float, width: float = 0.15, kind: str = "polygon") -> str:
         values = ";".join(_points(frame[index]) for frame in frames)
-        return (f'<{kind} points="{_points(frames[0][index])}" fill="{fill if kind == "polygon" else "none"}" '
-                f'fill-opacity="{opacity}" stroke="{fill}" stroke-width="{width}" stroke-linejoin="round">'
-                f'<animate attributeName="points" dur="{dur}" repeatCount="indefinite" values="{values}"/></{kind}>')
+        return (
+            f'<{kind} points="{_points(frames[0][index])}" fill="{fill if kind == "polygon" else "none"}" '
+            f'fill-opacity="{opacity}" stroke="{fill}" stroke-width="{width}" stroke-linejoin="round">'
+            f'<animate attributeName="points" dur="{dur}" repeatCount="indefinite" values="{values}"/></{kind}>'
+        )
 
     trail = _points(crawl.path[:, :2])
     bar_y = -lo[1] + 2.5
-    return (f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="{box}" width="640" '
-            f'height="{640 * (hi[1] - lo[1] + 4) / (hi[0] - lo[0]):.0f}">'
-            f"<title>{html.escape(title)}</title>"
-            f'<rect x="{lo[0]:.1f}" y="{-hi[1]:.1f}" width="100%" height="100%" fill="#f7f1e3"/>'
-            f'<polyline points="{trail}" fill="none" stroke="#555" stroke-width="0.2" stroke-dasharray="0.6 0.4"/>'
-            + shape(0, colour, 0.35) + shape(1, colour, 0.2)
-            + "".join(shape(i, "#444", 1.0, 0.5, "polyline") for i in (2, 3))
-            + "".join(shape(i, colour, 0.9, 0.45) for i in (4, 5))
-            + f'<line x1="{lo[0] + 1:.1f}" y1="{bar_y:.1f}" x2="{lo[0] + 6:.1f}" y2="{bar_y:.1f}" stroke="#000" '
-              f'stroke-width="0.3"/><text x="{lo[0] + 6.5:.1f}" y="{bar_y + 0.5:.1f}" font-size="1.6" '
-              f'font-family="sans-serif">5 cm · {crawl.reward_cm:+.1f} cm in {crawl.seconds:.1f} s</text></svg>')
+    return (
+        f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="{box}" width="640" '
+        f'height="{640 * (hi[1] - lo[1] + 4) / (hi[0] - lo[0]):.0f}">'
+        f"<title>{html.escape(title)}</title>"
+        f'<rect x="{lo[0]:.1f}" y="{-hi[1]:.1f}" width="100%" height="100%" fill="#f7f1e3"/>'
+        f'<polyline points="{trail}" fill="none" stroke="#555" stroke-width="0.2" stroke-dasharray="0.6 0.4"/>'
+        + shape(0, colour, 0.35)
+        + shape(1, colour, 0.2)
+        + "".join(shape(i, "#444", 1.0, 0.5, "polyline") for i in (2, 3))
+        + "".join(shape(i, colour, 0.9, 0.45) for i in (4, 5))
+        + f'<line x1="{lo[0] + 1:.1f}" y1="{bar_y:.1f}" x2="{lo[0] + 6:.1f}" y2="{bar_y:.1f}" stroke="#000" '
+        f'stroke-width="0.3"/><text x="{lo[0] + 6.5:.1f}" y="{bar_y + 0.5:.1f}" font-size="1.6" '
+        f'font-family="sans-serif">5 cm · {crawl.reward_cm:+.1f} cm in {crawl.seconds:.1f} s</text></svg>'
+    )

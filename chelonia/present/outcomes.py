@@ -9,6 +9,7 @@
 
 Groups differ in algorithm or configuration only when the study has them; each is its own entry.
 """
+
 from __future__ import annotations
 
 import html
@@ -45,8 +46,11 @@ class Cell:
         return f"{self.mean:.2f}" + (f" ± {self.ci:.2f}" if self.ci is not None else "") + f" (n={self.n})"
 
     def as_dict(self) -> dict:
-        return {"mean": None if self.mean is None else round(self.mean, 3),
-                "ci95": None if self.ci is None else round(self.ci, 3), "n": self.n}
+        return {
+            "mean": None if self.mean is None else round(self.mean, 3),
+            "ci95": None if self.ci is None else round(self.ci, 3),
+            "n": self.n,
+        }
 
 
 def _last_transfer(g: Group, env: str) -> np.ndarray:
@@ -68,13 +72,22 @@ def ranking(c: Comparison) -> dict[str, list[dict]]:
     """env -> the groups learned there, best mean first; `overlaps_next` when the CIs of neighbours meet."""
     out: dict[str, list[dict]] = {}
     for env in sorted({g.env for g in c.groups}):
-        rows = [{"design": g.tag, "name": name_of(c.designs[g.tag]), "learner": _learner(c, g),
-                 "cell": Cell.of(g.last() if len(g.last()) else [])} for g in c.groups if g.env == env]
+        rows = [
+            {
+                "design": g.tag,
+                "name": name_of(c.designs[g.tag]),
+                "learner": _learner(c, g),
+                "cell": Cell.of(g.last() if len(g.last()) else []),
+            }
+            for g in c.groups
+            if g.env == env
+        ]
         rows.sort(key=lambda r: -np.inf if r["cell"].mean is None else -r["cell"].mean)
         for a, b in zip(rows, rows[1:]):
             ca, cb = a["cell"], b["cell"]
-            a["overlaps_next"] = (None if ca.ci is None or cb.ci is None or cb.mean is None
-                                  else bool(ca.mean - ca.ci <= cb.mean + cb.ci))
+            a["overlaps_next"] = (
+                None if ca.ci is None or cb.ci is None or cb.mean is None else bool(ca.mean - ca.ci <= cb.mean + cb.ci)
+            )
         for rank, r in enumerate(rows, 1):
             r["rank"] = rank
         out[env] = rows
@@ -95,21 +108,42 @@ def transfer(c: Comparison) -> tuple[list[str], list[dict]]:
         if len(reached) < 2:
             continue
         for g in sorted(groups, key=lambda g: g.env):
-            cells = {env: Cell.of(g.last()) if env == g.env else Cell.of(_last_transfer(g, env))
-                     for env in envs if env == g.env or env in g.transfer_envs()}
-            rows.append({"design": tag, "name": name_of(c.designs[tag]), "learner": _learner(c, g),
-                         "learned_on": g.env, "cells": cells})
+            cells = {
+                env: Cell.of(g.last()) if env == g.env else Cell.of(_last_transfer(g, env))
+                for env in envs
+                if env == g.env or env in g.transfer_envs()
+            }
+            rows.append(
+                {
+                    "design": tag,
+                    "name": name_of(c.designs[tag]),
+                    "learner": _learner(c, g),
+                    "learned_on": g.env,
+                    "cells": cells,
+                }
+            )
     return envs, rows
 
 
 def as_dict(c: Comparison) -> dict:
     """Both tables as plain data (for --json and results files)."""
     envs, rows = transfer(c)
-    return {"ranking": {env: [{**{k: v for k, v in r.items() if k != "cell"}, **r["cell"].as_dict()} for r in rs]
-                        for env, rs in ranking(c).items()},
-            "transfer": {"envs": envs, "rows": [{**{k: v for k, v in r.items() if k != "cells"},
-                                                 "cells": {e: cell.as_dict() for e, cell in r["cells"].items()}}
-                                                for r in rows]}}
+    return {
+        "ranking": {
+            env: [{**{k: v for k, v in r.items() if k != "cell"}, **r["cell"].as_dict()} for r in rs]
+            for env, rs in ranking(c).items()
+        },
+        "transfer": {
+            "envs": envs,
+            "rows": [
+                {
+                    **{k: v for k, v in r.items() if k != "cells"},
+                    "cells": {e: cell.as_dict() for e, cell in r["cells"].items()},
+                }
+                for r in rows
+            ],
+        },
+    }
 
 
 def _with_learner(c: Comparison) -> bool:
@@ -129,21 +163,32 @@ def markdown(c: Comparison) -> str:
     for env, rows in ranking(c).items():
         if not rows:
             continue
-        out += [f"**Fins ranked on {env}** — last-iteration mean-policy reward (cm), mean ± {ci} over sessions; "
-                "'≈ next' where the intervals of neighbours overlap", "",
-                "| rank | design |" + (" learner |" if named else "") + " reward (cm) | |",
-                "|---:|---|" + ("---|" if named else "") + "---:|---|"]
+        out += [
+            f"**Fins ranked on {env}** — last-iteration mean-policy reward (cm), mean ± {ci} over sessions; "
+            "'≈ next' where the intervals of neighbours overlap",
+            "",
+            "| rank | design |" + (" learner |" if named else "") + " reward (cm) | |",
+            "|---:|---|" + ("---|" if named else "") + "---:|---|",
+        ]
         for r in rows:
             tie = "≈ next" if r.get("overlaps_next") else ""
-            out.append(f"| {r['rank']} | {md_escape(r['name'])} `{r['design']}` |{learner(r)} {r['cell'].text()} | {tie} |")
+            out.append(
+                f"| {r['rank']} | {md_escape(r['name'])} `{r['design']}` |{learner(r)} {r['cell'].text()} | {tie} |"
+            )
         out.append("")
     envs, rows = transfer(c)
     if rows:
-        out += [f"**Transfer matrix** — learned on (row) × executed on (column): the last iteration's mean policy, "
-                f"reward (cm), mean ± {ci} over sessions", "",
-                "| design |" + (" learner |" if named else "") + " learned on | "
-                + " | ".join(f"on {e}" for e in envs) + " |",
-                "|---|" + ("---|" if named else "") + "---|" + "---:|" * len(envs)]
+        out += [
+            f"**Transfer matrix** — learned on (row) × executed on (column): the last iteration's mean policy, "
+            f"reward (cm), mean ± {ci} over sessions",
+            "",
+            "| design |"
+            + (" learner |" if named else "")
+            + " learned on | "
+            + " | ".join(f"on {e}" for e in envs)
+            + " |",
+            "|---|" + ("---|" if named else "") + "---|" + "---:|" * len(envs),
+        ]
         for r in rows:
             cells = " | ".join(r["cells"][e].text() if e in r["cells"] else "-" for e in envs)
             out.append(f"| {md_escape(r['name'])} `{r['design']}` |{learner(r)} {r['learned_on']} | {cells} |")
@@ -162,21 +207,31 @@ def html_tables(c: Comparison) -> str:
 
     parts = []
     for env, rows in ranking(c).items():
-        body = "".join(f"<tr><td>{r['rank']}</td><td>{html.escape(r['name'])} <code>{r['design']}</code></td>"
-                       f"{td_learner(r)}<td>{html.escape(r['cell'].text())}</td>"
-                       f"<td>{'≈ next' if r.get('overlaps_next') else ''}</td></tr>" for r in rows)
-        parts.append(f"<h3>Fins ranked on {html.escape(env)}</h3><p>Last-iteration mean-policy reward (cm), mean ± "
-                     f"{ci} over sessions; ≈ next where neighbouring intervals overlap.</p><table><thead><tr>"
-                     f"<th>rank</th><th>design</th>{th_learner}<th>reward (cm)</th><th></th></tr></thead>"
-                     f"<tbody>{body}</tbody></table>")
+        body = "".join(
+            f"<tr><td>{r['rank']}</td><td>{html.escape(r['name'])} <code>{r['design']}</code></td>"
+            f"{td_learner(r)}<td>{html.escape(r['cell'].text())}</td>"
+            f"<td>{'≈ next' if r.get('overlaps_next') else ''}</td></tr>"
+            for r in rows
+        )
+        parts.append(
+            f"<h3>Fins ranked on {html.escape(env)}</h3><p>Last-iteration mean-policy reward (cm), mean ± "
+            f"{ci} over sessions; ≈ next where neighbouring intervals overlap.</p><table><thead><tr>"
+            f"<th>rank</th><th>design</th>{th_learner}<th>reward (cm)</th><th></th></tr></thead>"
+            f"<tbody>{body}</tbody></table>"
+        )
     envs, rows = transfer(c)
     if rows:
         head = "".join(f"<th>on {html.escape(e)}</th>" for e in envs)
-        body = "".join(f"<tr><td>{html.escape(r['name'])} <code>{r['design']}</code></td>"
-                       f"{td_learner(r)}<td>{html.escape(r['learned_on'])}</td>"
-                       + "".join(f"<td>{html.escape(r['cells'][e].text()) if e in r['cells'] else '-'}</td>"
-                                 for e in envs) + "</tr>" for r in rows)
-        parts.append(f"<h3>Transfer matrix</h3><p>Learned on (row) × executed on (column): the last iteration's mean "
-                     f"policy, reward (cm), mean ± {ci} over sessions.</p><table><thead><tr><th>design</th>"
-                     f"{th_learner}<th>learned on</th>{head}</tr></thead><tbody>{body}</tbody></table>")
+        body = "".join(
+            f"<tr><td>{html.escape(r['name'])} <code>{r['design']}</code></td>"
+            f"{td_learner(r)}<td>{html.escape(r['learned_on'])}</td>"
+            + "".join(f"<td>{html.escape(r['cells'][e].text()) if e in r['cells'] else '-'}</td>" for e in envs)
+            + "</tr>"
+            for r in rows
+        )
+        parts.append(
+            f"<h3>Transfer matrix</h3><p>Learned on (row) × executed on (column): the last iteration's mean "
+            f"policy, reward (cm), mean ± {ci} over sessions.</p><table><thead><tr><th>design</th>"
+            f"{th_learner}<th>learned on</th>{head}</tr></thead><tbody>{body}</tbody></table>"
+        )
     return "".join(parts)

@@ -1,5 +1,6 @@
 """The report's plots as PNG bytes: one colour per design in every plot, a line style per configuration,
 axes scaled to the data (never from 0 when all values are 26-28 cm), 95 % confidence intervals."""
+
 from __future__ import annotations
 
 import io
@@ -101,8 +102,9 @@ def png_bytes(fig) -> bytes:
     return buf.getvalue()
 
 
-def _band(ax, x, m: np.ndarray, colour: str, style: str, marker: str, label: str | None,
-          floor: float = -np.inf) -> None:
+def _band(
+    ax, x, m: np.ndarray, colour: str, style: str, marker: str, label: str | None, floor: float = -np.inf
+) -> None:
     """The mean line and its confidence band (cut at `floor` for quantities that cannot go below it)."""
     mean, half, _ = mean_ci(m)
     ax.plot(x, mean, ls=style, marker=marker, ms=3, color=colour, label=label)
@@ -119,10 +121,14 @@ def plot_curves(c: Comparison) -> bytes:
         for i, g in enumerate(c.groups):
             if g.env == env:
                 m = g.matrix()
-                _band(ax, (np.arange(m.shape[1]) + 1) * g.per_iteration, m, col[g.tag], *sty[i],
-                      c.label(g, skip=("env",)))
-        ax.set(title=f"learning in {env}: mean and {CI_LEVEL:.0%} CI over sessions", xlabel="rollouts used",
-               ylabel="mean-policy reward (cm)")
+                _band(
+                    ax, (np.arange(m.shape[1]) + 1) * g.per_iteration, m, col[g.tag], *sty[i], c.label(g, skip=("env",))
+                )
+        ax.set(
+            title=f"learning in {env}: mean and {CI_LEVEL:.0%} CI over sessions",
+            xlabel="rollouts used",
+            ylabel="mean-policy reward (cm)",
+        )
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     return png_bytes(fig)
@@ -134,17 +140,39 @@ def plot_last(c: Comparison) -> bytes:
     col, sty = colours(c), styles(c)
     envs = sorted({g.env for g in c.groups})
     rows = [[(i, g) for i, g in enumerate(c.groups) if g.env == env] for env in envs]
-    fig, axes = plt.subplots(len(envs), 1, figsize=(7.5, sum(0.5 * len(r) + 1.2 for r in rows)), squeeze=False,
-                             layout="constrained", height_ratios=[len(r) + 1 for r in rows])
+    fig, axes = plt.subplots(
+        len(envs),
+        1,
+        figsize=(7.5, sum(0.5 * len(r) + 1.2 for r in rows)),
+        squeeze=False,
+        layout="constrained",
+        height_ratios=[len(r) + 1 for r in rows],
+    )
     for ax, env, row in zip(axes[:, 0], envs, rows):
         for y, (i, g) in enumerate(reversed(row)):
             last = g.last()
-            ax.scatter(last, np.full(len(last), y) + np.linspace(-0.12, 0.12, len(last)), s=12, color=col[g.tag],
-                       alpha=0.6, zorder=3)
+            ax.scatter(
+                last,
+                np.full(len(last), y) + np.linspace(-0.12, 0.12, len(last)),
+                s=12,
+                color=col[g.tag],
+                alpha=0.6,
+                zorder=3,
+            )
             if len(last):
                 mean, half, _ = mean_ci(last[:, None])
-                ax.errorbar(mean, [y], xerr=None if np.isnan(half[0]) else half, fmt=sty[i][1], color=col[g.tag],
-                            ms=8, capsize=5, zorder=4, mfc="white", mew=2)
+                ax.errorbar(
+                    mean,
+                    [y],
+                    xerr=None if np.isnan(half[0]) else half,
+                    fmt=sty[i][1],
+                    color=col[g.tag],
+                    ms=8,
+                    capsize=5,
+                    zorder=4,
+                    mfc="white",
+                    mew=2,
+                )
         ax.set_yticks(range(len(row)), [c.label(g, skip=("env",)) for _, g in reversed(row)], fontsize=8)
         ax.set_ylim(-0.6, len(row) - 0.4)
         ax.set_title(f"{env}: last iteration, sessions (dots), mean and {CI_LEVEL:.0%} CI", fontsize=9)
@@ -164,8 +192,11 @@ def plot_transfer(c: Comparison) -> bytes | None:
         x = (np.arange(m.shape[1]) + 1) * g.per_iteration
         ax.plot(x, mean_ci(g.matrix())[0], ls=":", color=col[g.tag], alpha=0.7, label=f"{c.label(g)}, learned")
         _band(ax, x, m, col[g.tag], sty[i][0], sty[i][1], f"{c.label(g)} → {env} (n={len(m)})")
-    ax.set(title=f"transfer: each iteration's mean policy executed elsewhere ({CI_LEVEL:.0%} CI)",
-           xlabel="rollouts used in the learning environment", ylabel="mean-policy reward (cm)")
+    ax.set(
+        title=f"transfer: each iteration's mean policy executed elsewhere ({CI_LEVEL:.0%} CI)",
+        xlabel="rollouts used in the learning environment",
+        ylabel="mean-policy reward (cm)",
+    )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     return png_bytes(fig)
@@ -173,8 +204,9 @@ def plot_transfer(c: Comparison) -> bytes | None:
 
 def plot_fins(c: Comparison) -> bytes:
     col = colours(c)
-    fig, axes = plt.subplots(1, len(c.designs), figsize=(3.2 * len(c.designs), 2.9), squeeze=False,
-                             layout="constrained")
+    fig, axes = plt.subplots(
+        1, len(c.designs), figsize=(3.2 * len(c.designs), 2.9), squeeze=False, layout="constrained"
+    )
     for ax, (tag, d) in zip(axes[0], c.designs.items()):
         fin = d.fin_outline()
         p = np.vstack([fin.points, fin.points[:1]])
@@ -182,8 +214,14 @@ def plot_fins(c: Comparison) -> bytes:
         ax.plot(p[:, 0], p[:, 1], lw=1.2, color=col[tag])
         ax.set_aspect("equal")
         ax.set_title(f"{name_of(d)}\n{tag}", fontsize=8)
-        ax.text(0.02, 0.02, f"area {fin.area_mm2 / 100:.1f} cm²\nspan {fin.span_mm:.0f} mm\nAR {fin.aspect_ratio:.2f}",
-                transform=ax.transAxes, fontsize=7, va="bottom")
+        ax.text(
+            0.02,
+            0.02,
+            f"area {fin.area_mm2 / 100:.1f} cm²\nspan {fin.span_mm:.0f} mm\nAR {fin.aspect_ratio:.2f}",
+            transform=ax.transAxes,
+            fontsize=7,
+            va="bottom",
+        )
         ax.set_xlabel("mm", fontsize=7)
         ax.tick_params(labelsize=6)
     return png_bytes(fig)
@@ -218,8 +256,14 @@ def plot_gait(c: Comparison) -> bytes | None:
         q = policy.trajectories(np.asarray(run.mean_thetas[-1], dtype=float)[None])[0]
         q = np.degrees(np.vstack([q, q[:1]]))
         for j, ax in enumerate(axes.flat):
-            ax.plot(np.arange(len(q)), q[:, j], ls=sty[i][0], color=col[g.tag], lw=1.5,
-                    label=f"{c.label(g)}, best session" if j == 0 else None)
+            ax.plot(
+                np.arange(len(q)),
+                q[:, j],
+                ls=sty[i][0],
+                color=col[g.tag],
+                lw=1.5,
+                label=f"{c.label(g)}, best session" if j == 0 else None,
+            )
     return finish_per_joint(fig, axes, f"time step (one cycle of {policy.T})", "learned gait: the final mean policy")
 
 
@@ -233,9 +277,18 @@ def plot_exploration(c: Comparison) -> bytes | None:
         n = max(len(r.exploration) for r in g.runs)
         stack = np.full((len(g.runs), n, 4), np.nan)
         for s, r in enumerate(g.runs):
-            stack[s, :len(r.exploration)] = r.exploration
+            stack[s, : len(r.exploration)] = r.exploration
         for j, ax in enumerate(axes.flat):
-            _band(ax, np.arange(n) + 1, stack[:, :, j], col[g.tag], sty[i][0], "", c.label(g) if j == 0 else None,
-                  floor=0.0)
-    return finish_per_joint(fig, axes, "iteration",
-                            f"exploration per joint over iterations (mean and {CI_LEVEL:.0%} CI over sessions)")
+            _band(
+                ax,
+                np.arange(n) + 1,
+                stack[:, :, j],
+                col[g.tag],
+                sty[i][0],
+                "",
+                c.label(g) if j == 0 else None,
+                floor=0.0,
+            )
+    return finish_per_joint(
+        fig, axes, "iteration", f"exploration per joint over iterations (mean and {CI_LEVEL:.0%} CI over sessions)"
+    )

@@ -1,6 +1,7 @@
 """A co-design study's pictures: the score of each candidate over the search with its standard error, the
 fin outlines of the best candidates in order (small multiples), and the Pareto front of the score and
 the secondary objectives."""
+
 from __future__ import annotations
 
 import math
@@ -19,8 +20,15 @@ BEST_SHOWN = 6
 def plot_scores(cands: list[Candidate]) -> bytes:
     fig, ax = plt.subplots(figsize=(6.4, 3.2))
     scored = [c for c in cands if c.feasible]
-    ax.errorbar([c.n for c in scored], [c.score for c in scored], yerr=[c.stderr for c in scored], fmt="o",
-                ms=4, capsize=2, label="candidate (mean ± s.e. over sessions)")
+    ax.errorbar(
+        [c.n for c in scored],
+        [c.score for c in scored],
+        yerr=[c.stderr for c in scored],
+        fmt="o",
+        ms=4,
+        capsize=2,
+        label="candidate (mean ± s.e. over sessions)",
+    )
     running, best = [], -math.inf
     for c in scored:
         best = max(best, c.score)
@@ -50,7 +58,7 @@ def plot_best_fins(cands: list[Candidate], outlines: dict[str, FinOutline]) -> b
         ax.set_aspect("equal")
         ax.set_title(f"#{c.n} {c.score:.1f} cm\n{c.tag}", fontsize=7)
         ax.axis("off")
-    for ax in axes[0][len(top):]:
+    for ax in axes[0][len(top) :]:
         ax.axis("off")
     return png_bytes(fig)
 
@@ -63,17 +71,18 @@ def plot_pareto(cands: list[Candidate], front: list[Candidate], names: list[str]
     for ax, name in zip(axes[0], names):
         known = [c for c in cands if c.feasible and c.secondary.get(name) is not None]
         rest = [c for c in known if c.n not in on_front]
-        ax.plot([c.secondary[name] for c in rest], [c.score for c in rest], "o", ms=4, color="0.6",
-                label="candidate")
-        ax.plot([c.secondary[name] for c in front], [c.score for c in front], "o", ms=6, color="C3",
-                label="Pareto front")
+        ax.plot([c.secondary[name] for c in rest], [c.score for c in rest], "o", ms=4, color="0.6", label="candidate")
+        ax.plot(
+            [c.secondary[name] for c in front], [c.score for c in front], "o", ms=6, color="C3", label="Pareto front"
+        )
         for c in front:
             ax.annotate(f"#{c.n}", (c.secondary[name], c.score), fontsize=6, xytext=(3, 3), textcoords="offset points")
         sec = SECONDARIES[name]
         ax.set_xlabel(f"{sec.name} ({sec.unit}): {sec.help}", fontsize=7, wrap=True)
     axes[0][0].set_ylabel("score: final mean-policy reward (cm)", fontsize=8)
     axes[0][0].legend(fontsize=7)
-    fig.suptitle("score higher is better, the others lower; the front: no candidate beats one in all at once",
-                 fontsize=8)
+    fig.suptitle(
+        "score higher is better, the others lower; the front: no candidate beats one in all at once", fontsize=8
+    )
     fig.tight_layout()
     return png_bytes(fig)

@@ -2,6 +2,7 @@
 stored with each iteration, and their plot. Reads a state with explicit W / tau / alpha entries, or
 derives them from the posterior's parameters (E[W] = Omega, E[tau] = shape / rate, E[alpha] = shape /
 rate); anything else yields None and the report says the state holds no synergies."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -80,19 +81,34 @@ def plot_synergies(c: Comparison) -> bytes | None:
     for ax, (i, g, history) in zip(heat, rows):
         W = history[-1].W
         im = ax.imshow(W, cmap="RdBu_r", vmin=-lim, vmax=lim, aspect="auto")
-        ax.set_yticks(range(W.shape[0]), list(JOINTS[:W.shape[0]]) if W.shape[0] <= len(JOINTS) else None, fontsize=7)
+        ax.set_yticks(range(W.shape[0]), list(JOINTS[: W.shape[0]]) if W.shape[0] <= len(JOINTS) else None, fontsize=7)
         ax.set_xticks(range(W.shape[1]), [f"z{k + 1}" for k in range(W.shape[1])], fontsize=7)
         ax.set_title(f"W — {c.label(g)}", fontsize=7, color=col[g.tag])
         k = np.arange(len(history)) + 1
         tau, alpha = np.array([h.tau for h in history]), np.array([h.alpha for h in history])
         for m in range(tau.shape[1]):
-            ax_t.plot(k, tau[:, m], ls=STYLES_BY_GROUP[m % 2], marker="o", ms=3, color=col[g.tag],
-                      label=f"{c.label(g)}, group {m}")
+            ax_t.plot(
+                k,
+                tau[:, m],
+                ls=STYLES_BY_GROUP[m % 2],
+                marker="o",
+                ms=3,
+                color=col[g.tag],
+                label=f"{c.label(g)}, group {m}",
+            )
         for m in range(alpha.shape[1]):
             for d in range(alpha.shape[2]):
                 first = i == rows[0][0]  # one design's entries explain the styles and markers
-                ax_a.plot(k, alpha[:, m, d], ls=STYLES_BY_GROUP[m % 2], marker=MARKERS[d % len(MARKERS)], ms=3,
-                          color=col[g.tag], lw=1.0, label=f"{c.label(g)}, group {m}, z{d + 1}" if first else None)
+                ax_a.plot(
+                    k,
+                    alpha[:, m, d],
+                    ls=STYLES_BY_GROUP[m % 2],
+                    marker=MARKERS[d % len(MARKERS)],
+                    ms=3,
+                    color=col[g.tag],
+                    lw=1.0,
+                    label=f"{c.label(g)}, group {m}, z{d + 1}" if first else None,
+                )
     top.colorbar(im, ax=list(heat), fraction=0.03)
     top.suptitle("GrouPS synergy weights W after the last iteration (joints x latent dimensions)", fontsize=9)
     ax_t.set(xlabel="iteration", title="τ, noise precision (solid: group 0, dashed: group 1)")

@@ -1,4 +1,5 @@
 """A folder written whole: nothing half-written is ever seen where the folder belongs."""
+
 from __future__ import annotations
 
 import os

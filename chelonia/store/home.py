@@ -1,4 +1,5 @@
 """Where chelonia keeps its ledger and artifacts: --home, else $CHELONIA_HOME, else ./outputs."""
+
 from __future__ import annotations
 
 import os

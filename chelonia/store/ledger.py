@@ -6,6 +6,7 @@ append-only: a rollout, an iteration or an evaluation result is added once and n
 A run has one owner at a time: a lease row with a heartbeat; every rollout the owner commits
 checks, in the same transaction, that the lease is still its own.
 """
+
 from __future__ import annotations
 
 import json
@@ -63,8 +64,13 @@ CREATE INDEX IF NOT EXISTS runs_tag ON runs (tag);
 # columns added since schema 1: (table, column, declaration); sim_version (schema 3): the simulator model;
 # schema 4 added the tables of co-design studies and their candidates (chelonia.store.studies); schema 5 each
 # candidate's secondary objectives (NULL for candidates recorded before)
-ADDED_COLUMNS = (("runs", "options", "TEXT"), ("evaluations", "options", "TEXT"), ("runs", "sim_version", "TEXT"),
-                 ("evaluations", "sim_version", "TEXT"), ("candidates", "secondary", "TEXT"))
+ADDED_COLUMNS = (
+    ("runs", "options", "TEXT"),
+    ("evaluations", "options", "TEXT"),
+    ("runs", "sim_version", "TEXT"),
+    ("evaluations", "sim_version", "TEXT"),
+    ("candidates", "secondary", "TEXT"),
+)
 
 T = TypeVar("T")
 
@@ -129,12 +135,18 @@ class Ledger:
                 _retry_busy(self._migrate)
         except sqlite3.DatabaseError as e:
             damaged = "not a database" in str(e) or "malformed" in str(e)
-            raise UserError(f"ledger {self.path}: cannot open ({e})" + (
-                "; the file is damaged: restore it from a backup or choose another --home" if damaged else
-                "; is the disk full or the folder not writable?")) from None
+            raise UserError(
+                f"ledger {self.path}: cannot open ({e})"
+                + (
+                    "; the file is damaged: restore it from a backup or choose another --home"
+                    if damaged
+                    else "; is the disk full or the folder not writable?"
+                )
+            ) from None
         self.db.row_factory = sqlite3.Row
-        self.has_leases = self.db.execute(
-            "SELECT 1 FROM sqlite_master WHERE type='table' AND name='leases'").fetchone() is not None
+        self.has_leases = (
+            self.db.execute("SELECT 1 FROM sqlite_master WHERE type='table' AND name='leases'").fetchone() is not None
+        )
 
     def _open_read_only(self) -> sqlite3.Connection:
         if not self.path.exists():  # nothing recorded yet: an empty ledger in memory
@@ -144,8 +156,9 @@ class Ledger:
         for mode in ("mode=ro", "immutable=1"):  # immutable when the -shm file cannot be made
             db = None
             try:
-                db = sqlite3.connect(f"{self.path.resolve().as_uri()}?{mode}", uri=True, timeout=30.0,
-                                     isolation_level=None)
+                db = sqlite3.connect(
+                    f"{self.path.resolve().as_uri()}?{mode}", uri=True, timeout=30.0, isolation_level=None
+                )
                 self._check_schema(db)
                 return db
             except sqlite3.OperationalError:
@@ -161,8 +174,10 @@ class Ledger:
             row = db.execute("SELECT value FROM meta WHERE key='schema'").fetchone()
             version = int(row[0]) if row else SCHEMA
             if version > SCHEMA:
-                raise UserError(f"ledger {self.path} has schema {version}, newer than this chelonia reads "
-                                f"({SCHEMA}); upgrade chelonia")
+                raise UserError(
+                    f"ledger {self.path} has schema {version}, newer than this chelonia reads "
+                    f"({SCHEMA}); upgrade chelonia"
+                )
 
     def _migrate(self) -> None:
         self._check_schema(self.db)
@@ -211,14 +226,25 @@ class Ledger:
         return Ledger._Tx(self.db)
 
     # designs --------------------------------------------------------------------------------------
-    def add_design(self, tag: str, body_tag: str, label: str, parent: str | None, spec: dict, fin: str,
-                   folder: str, artifacts: dict[str, str]) -> None:
+    def add_design(
+        self,
+        tag: str,
+        body_tag: str,
+        label: str,
+        parent: str | None,
+        spec: dict,
+        fin: str,
+        folder: str,
+        artifacts: dict[str, str],
+    ) -> None:
         """Register a design; a tag seen before keeps its first label, parent and creation time (lineage
         changes only through `set_lineage`)."""
         with self.transaction() as db:
-            db.execute("INSERT INTO designs VALUES (?,?,?,?,?,?,?,?) ON CONFLICT (tag) DO UPDATE SET "
-                       "body_tag=excluded.body_tag, spec=excluded.spec, fin=excluded.fin, folder=excluded.folder",
-                       (tag, body_tag, label, parent, json.dumps(spec, sort_keys=True), fin, folder, time.time()))
+            db.execute(
+                "INSERT INTO designs VALUES (?,?,?,?,?,?,?,?) ON CONFLICT (tag) DO UPDATE SET "
+                "body_tag=excluded.body_tag, spec=excluded.spec, fin=excluded.fin, folder=excluded.folder",
+                (tag, body_tag, label, parent, json.dumps(spec, sort_keys=True), fin, folder, time.time()),
+            )
             db.execute("DELETE FROM artifacts WHERE tag=?", (tag,))
             db.executemany("INSERT INTO artifacts VALUES (?,?,?)", [(tag, p, h) for p, h in artifacts.items()])
 
@@ -241,8 +267,16 @@ class Ledger:
         return chain
 
     def _design(self, row: sqlite3.Row) -> DesignRow:
-        return DesignRow(row["tag"], row["body_tag"], row["label"], row["parent"], json.loads(row["spec"]),
-                         row["fin"], row["folder"], row["created"])
+        return DesignRow(
+            row["tag"],
+            row["body_tag"],
+            row["label"],
+            row["parent"],
+            json.loads(row["spec"]),
+            row["fin"],
+            row["folder"],
+            row["created"],
+        )
 
     def designs(self) -> list[DesignRow]:
         return [self._design(r) for r in self.db.execute("SELECT * FROM designs ORDER BY created, tag")]
@@ -254,8 +288,13 @@ class Ledger:
 
     def design(self, tag: str) -> DesignRow:
         """The design with this tag or unique tag prefix (>= 4 characters); UserError otherwise."""
-        rows = self.db.execute("SELECT * FROM designs WHERE substr(tag, 1, ?) = ? ORDER BY tag",
-                               (len(tag), tag)).fetchall() if len(tag) >= 4 else []
+        rows = (
+            self.db.execute(
+                "SELECT * FROM designs WHERE substr(tag, 1, ?) = ? ORDER BY tag", (len(tag), tag)
+            ).fetchall()
+            if len(tag) >= 4
+            else []
+        )
         exact = [r for r in rows if r["tag"] == tag]
         if exact:
             return self._design(exact[0])
@@ -266,26 +305,56 @@ class Ledger:
         raise UserError(f"design {tag!r} not found in {self.path} (see `chelonia design list`)")
 
     def artifacts(self, tag: str) -> dict[str, str]:
-        return {r["path"]: r["sha256"] for r in self.db.execute(
-            "SELECT path, sha256 FROM artifacts WHERE tag=? ORDER BY path", (tag,))}
+        return {
+            r["path"]: r["sha256"]
+            for r in self.db.execute("SELECT path, sha256 FROM artifacts WHERE tag=? ORDER BY path", (tag,))
+        }
 
     def same_body(self, body_tag: str, exclude: str) -> str | None:
-        row = self.db.execute("SELECT tag FROM designs WHERE body_tag=? AND tag<>? ORDER BY created DESC LIMIT 1",
-                              (body_tag, exclude)).fetchone()
+        row = self.db.execute(
+            "SELECT tag FROM designs WHERE body_tag=? AND tag<>? ORDER BY created DESC LIMIT 1", (body_tag, exclude)
+        ).fetchone()
         return row["tag"] if row else None
 
-
     # runs -------------------------------------------------------------------------------------------
-    def add_run(self, run_id: str, tag: str, env: str, algo: str, config: dict, seed: int, iterations: int,
-                rollouts: int, options: dict | None = None, sim_version: str | None = None) -> None:
+    def add_run(
+        self,
+        run_id: str,
+        tag: str,
+        env: str,
+        algo: str,
+        config: dict,
+        seed: int,
+        iterations: int,
+        rollouts: int,
+        options: dict | None = None,
+        sim_version: str | None = None,
+    ) -> None:
         """Register a run; `options` are the environment's (the robot's port, camera, ...), kept for resume;
         `sim_version` is the simulator model that runs it (None for the robot)."""
         now = time.time()
         with self.transaction() as db:
-            db.execute("INSERT INTO runs (id, tag, env, algo, config, seed, status, iterations, rollouts, pid, host, "
-                       "created, updated, options, sim_version) VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
-                       (run_id, tag, env, algo, json.dumps(config, sort_keys=True), seed, "created", iterations,
-                        rollouts, None, None, now, now, json.dumps(options or {}, sort_keys=True), sim_version))
+            db.execute(
+                "INSERT INTO runs (id, tag, env, algo, config, seed, status, iterations, rollouts, pid, host, "
+                "created, updated, options, sim_version) VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
+                (
+                    run_id,
+                    tag,
+                    env,
+                    algo,
+                    json.dumps(config, sort_keys=True),
+                    seed,
+                    "created",
+                    iterations,
+                    rollouts,
+                    None,
+                    None,
+                    now,
+                    now,
+                    json.dumps(options or {}, sort_keys=True),
+                    sim_version,
+                ),
+            )
 
     def _run_dict(self, row: sqlite3.Row) -> dict[str, Any]:
         out = dict(row)
@@ -298,12 +367,19 @@ class Ledger:
         """The run with this id or any unique prefix of it (>= 4 characters); UserError otherwise."""
         row = self.db.execute("SELECT * FROM runs WHERE id=?", (run_id,)).fetchone()
         if row is None:
-            rows_ = self.db.execute("SELECT * FROM runs WHERE substr(id, 1, ?) = ? ORDER BY id LIMIT 6",
-                                    (len(run_id), run_id)).fetchall() if len(run_id) >= 4 else []
+            rows_ = (
+                self.db.execute(
+                    "SELECT * FROM runs WHERE substr(id, 1, ?) = ? ORDER BY id LIMIT 6", (len(run_id), run_id)
+                ).fetchall()
+                if len(run_id) >= 4
+                else []
+            )
             if len(rows_) != 1:
-                raise UserError(f"run {run_id!r} not found in {self.path} (see `chelonia runs`)"
-                                if not rows_ else f"run {run_id!r} is ambiguous: "
-                                                  f"{', '.join(r['id'] for r in rows_[:5])}")
+                raise UserError(
+                    f"run {run_id!r} not found in {self.path} (see `chelonia runs`)"
+                    if not rows_
+                    else f"run {run_id!r} is ambiguous: {', '.join(r['id'] for r in rows_[:5])}"
+                )
             row = rows_[0]
         return self._run_dict(row)
 
@@ -313,8 +389,10 @@ class Ledger:
 
     def set_options(self, run_id: str, options: dict) -> None:
         with self.transaction() as db:
-            db.execute("UPDATE runs SET options=?, updated=? WHERE id=?",
-                       (json.dumps(options, sort_keys=True), time.time(), run_id))
+            db.execute(
+                "UPDATE runs SET options=?, updated=? WHERE id=?",
+                (json.dumps(options, sort_keys=True), time.time(), run_id),
+            )
 
     # the lease: one owner per run -----------------------------------------------------------------
     def lease(self, run_id: str) -> dict[str, Any] | None:
@@ -330,14 +408,17 @@ class Ledger:
         with self.transaction() as db:
             held = db.execute("SELECT * FROM leases WHERE run=?", (run_id,)).fetchone()
             if held is not None and held["owner"] != owner and lease_live(dict(held), now):
-                raise RunBusy(f"run {run_id} is running in process {held['pid']} on {held['host']} "
-                              f"(heartbeat {now - held['heartbeat']:.0f} s ago); wait for it or stop it first")
+                raise RunBusy(
+                    f"run {run_id} is running in process {held['pid']} on {held['host']} "
+                    f"(heartbeat {now - held['heartbeat']:.0f} s ago); wait for it or stop it first"
+                )
             status = db.execute("SELECT status FROM runs WHERE id=?", (run_id,)).fetchone()
             if status is not None and status["status"] == "finished":
                 raise UserError(f"run {run_id} is already finished")
             db.execute("INSERT OR REPLACE INTO leases VALUES (?,?,?,?,?,?)", (run_id, owner, host, pid, now, now))
-            db.execute("UPDATE runs SET status='running', pid=?, host=?, updated=? WHERE id=?",
-                       (pid, host, now, run_id))
+            db.execute(
+                "UPDATE runs SET status='running', pid=?, host=?, updated=? WHERE id=?", (pid, host, now, run_id)
+            )
 
     def heartbeat(self, run_ids: list[str], owner: str) -> list[str]:
         """Refresh the owner's leases; the run ids whose lease it no longer holds."""
@@ -365,22 +446,69 @@ class Ledger:
             raise LeaseLost(f"run {run_id} was taken over{by}; this process stops writing to it")
 
     # results (append-only) --------------------------------------------------------------------------
-    def add_rollout(self, run_id: str, k: int, n: int, attempt: int, kind: str, theta: list, q_digest: str,
-                    reward: float | None, valid: bool, reason: str | None, info: dict,
-                    owner: str | None = None) -> None:
+    def add_rollout(
+        self,
+        run_id: str,
+        k: int,
+        n: int,
+        attempt: int,
+        kind: str,
+        theta: list,
+        q_digest: str,
+        reward: float | None,
+        valid: bool,
+        reason: str | None,
+        info: dict,
+        owner: str | None = None,
+    ) -> None:
         with self.transaction() as db:
             self._owned(db, run_id, owner)
-            db.execute("INSERT INTO rollouts VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
-                       (run_id, k, n, attempt, kind, json.dumps(theta), q_digest, reward, int(valid), reason,
-                        json.dumps(info, sort_keys=True), time.time()))
+            db.execute(
+                "INSERT INTO rollouts VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
+                (
+                    run_id,
+                    k,
+                    n,
+                    attempt,
+                    kind,
+                    json.dumps(theta),
+                    q_digest,
+                    reward,
+                    int(valid),
+                    reason,
+                    json.dumps(info, sort_keys=True),
+                    time.time(),
+                ),
+            )
 
-    def add_iteration(self, run_id: str, k: int, mean_theta: list, mean_reward: float | None, mean_valid: bool,
-                      best_reward: float | None, state: dict, rng: dict, owner: str | None = None) -> None:
+    def add_iteration(
+        self,
+        run_id: str,
+        k: int,
+        mean_theta: list,
+        mean_reward: float | None,
+        mean_valid: bool,
+        best_reward: float | None,
+        state: dict,
+        rng: dict,
+        owner: str | None = None,
+    ) -> None:
         with self.transaction() as db:
             self._owned(db, run_id, owner)
-            db.execute("INSERT INTO iterations VALUES (?,?,?,?,?,?,?,?,?)",
-                       (run_id, k, json.dumps(mean_theta), mean_reward, int(mean_valid), best_reward,
-                        json.dumps(state), json.dumps(rng), time.time()))
+            db.execute(
+                "INSERT INTO iterations VALUES (?,?,?,?,?,?,?,?,?)",
+                (
+                    run_id,
+                    k,
+                    json.dumps(mean_theta),
+                    mean_reward,
+                    int(mean_valid),
+                    best_reward,
+                    json.dumps(state),
+                    json.dumps(rng),
+                    time.time(),
+                ),
+            )
             db.execute("UPDATE runs SET updated=? WHERE id=?", (time.time(), run_id))
 
     def iterations(self, run_id: str) -> list[dict[str, Any]]:
@@ -397,16 +525,21 @@ class Ledger:
         out = {}
         for rid in run_ids:
             done = self.db.execute("SELECT COUNT(*) FROM iterations WHERE run=?", (rid,)).fetchone()[0]
-            last = self.db.execute("SELECT mean_reward FROM iterations WHERE run=? ORDER BY k DESC LIMIT 1",
-                                   (rid,)).fetchone()
+            last = self.db.execute(
+                "SELECT mean_reward FROM iterations WHERE run=? ORDER BY k DESC LIMIT 1", (rid,)
+            ).fetchone()
             status = self.db.execute("SELECT status FROM runs WHERE id=?", (rid,)).fetchone()
             out[rid] = (done, last[0] if last else None, status[0] if status else "?")
         return out
 
     def rollouts_done(self, run_ids: list[str]) -> dict[str, int]:
         """Rollouts with a final result so far (retries of one trial count once), per run."""
-        return {rid: self.db.execute("SELECT COUNT(*) FROM (SELECT DISTINCT k, n FROM rollouts WHERE run=?)",
-                                     (rid,)).fetchone()[0] for rid in run_ids}
+        return {
+            rid: self.db.execute(
+                "SELECT COUNT(*) FROM (SELECT DISTINCT k, n FROM rollouts WHERE run=?)", (rid,)
+            ).fetchone()[0]
+            for rid in run_ids
+        }
 
     def rollouts(self, run_id: str, k: int | None = None) -> list[dict[str, Any]]:
         q = "SELECT * FROM rollouts WHERE run=?" + (" AND k=?" if k is not None else "") + " ORDER BY k, n, attempt"
@@ -419,18 +552,39 @@ class Ledger:
         return out
 
     # evaluations ------------------------------------------------------------------------------------
-    def add_evaluation(self, eval_id: str, run_id: str, env: str, repeats: int, options: dict | None = None,
-                       sim_version: str | None = None) -> None:
+    def add_evaluation(
+        self,
+        eval_id: str,
+        run_id: str,
+        env: str,
+        repeats: int,
+        options: dict | None = None,
+        sim_version: str | None = None,
+    ) -> None:
         with self.transaction() as db:
-            db.execute("INSERT INTO evaluations (id, run, env, repeats, status, created, options, sim_version) "
-                       "VALUES (?,?,?,?,?,?,?,?)", (eval_id, run_id, env, repeats, "running", time.time(),
-                                                    json.dumps(options or {}, sort_keys=True), sim_version))
+            db.execute(
+                "INSERT INTO evaluations (id, run, env, repeats, status, created, options, sim_version) "
+                "VALUES (?,?,?,?,?,?,?,?)",
+                (
+                    eval_id,
+                    run_id,
+                    env,
+                    repeats,
+                    "running",
+                    time.time(),
+                    json.dumps(options or {}, sort_keys=True),
+                    sim_version,
+                ),
+            )
 
-    def add_eval_result(self, eval_id: str, k: int, r: int, reward: float | None, valid: bool,
-                        reason: str | None, info: dict) -> None:
+    def add_eval_result(
+        self, eval_id: str, k: int, r: int, reward: float | None, valid: bool, reason: str | None, info: dict
+    ) -> None:
         with self.transaction() as db:
-            db.execute("INSERT INTO eval_results VALUES (?,?,?,?,?,?,?)",
-                       (eval_id, k, r, reward, int(valid), reason, json.dumps(info, sort_keys=True)))
+            db.execute(
+                "INSERT INTO eval_results VALUES (?,?,?,?,?,?,?)",
+                (eval_id, k, r, reward, int(valid), reason, json.dumps(info, sort_keys=True)),
+            )
 
     def finish_evaluation(self, eval_id: str, status: str = "finished") -> None:
         with self.transaction() as db:
@@ -442,8 +596,12 @@ class Ledger:
         for row in self.db.execute(q, (run_id,) if run_id else ()).fetchall():
             d = dict(row)
             d["options"] = json.loads(d["options"]) if d.get("options") else {}
-            d["results"] = [dict(r) for r in self.db.execute(
-                "SELECT k, r, reward, valid, reason FROM eval_results WHERE eval=? ORDER BY k, r", (d["id"],))]
+            d["results"] = [
+                dict(r)
+                for r in self.db.execute(
+                    "SELECT k, r, reward, valid, reason FROM eval_results WHERE eval=? ORDER BY k, r", (d["id"],)
+                )
+            ]
             out.append(d)
         return out
 

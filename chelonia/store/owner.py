@@ -4,6 +4,7 @@ checked by every commit, given back with the run's new status.
 A second process that tries to run the same run is refused with one line while the owner lives; a
 lease whose heartbeat has gone stale (the owner's host lost, or its process gone) is taken over.
 """
+
 from __future__ import annotations
 
 import contextlib

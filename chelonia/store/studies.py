@@ -2,6 +2,7 @@
 transaction when its score (or the reason it is infeasible) is known. Append-only like the rest.
 A candidate's secondary objectives have their column since ledger schema 5; candidates recorded
 before read with none."""
+
 from __future__ import annotations
 
 import json
@@ -32,9 +33,18 @@ class Candidate:
         return self.score is not None
 
     def to_json(self) -> dict[str, Any]:
-        return {"n": self.n, "params": self.params, "tag": self.tag, "parent": self.parent, "score": self.score,
-                "stderr": self.stderr, "reason": self.reason, "runs": self.runs, "scores": self.scores,
-                "secondary": self.secondary}
+        return {
+            "n": self.n,
+            "params": self.params,
+            "tag": self.tag,
+            "parent": self.parent,
+            "score": self.score,
+            "stderr": self.stderr,
+            "reason": self.reason,
+            "runs": self.runs,
+            "scores": self.scores,
+            "secondary": self.secondary,
+        }
 
 
 def add_study(ledger: Ledger, study_id: str, spec: dict[str, Any]) -> None:
@@ -64,20 +74,48 @@ def studies(ledger: Ledger) -> list[dict[str, Any]]:
 def add_candidate(ledger: Ledger, study_id: str, c: Candidate) -> None:
     try:
         with ledger.transaction() as db:
-            db.execute("INSERT INTO candidates (study, n, params, tag, parent, score, stderr, reason, runs, scores, "
-                       "created, secondary) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
-                       (study_id, c.n, json.dumps(c.params), c.tag, c.parent, c.score, c.stderr, c.reason,
-                        json.dumps(c.runs), json.dumps(c.scores, sort_keys=True), time.time(),
-                        json.dumps(c.secondary, sort_keys=True)))
+            db.execute(
+                "INSERT INTO candidates (study, n, params, tag, parent, score, stderr, reason, runs, scores, "
+                "created, secondary) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
+                (
+                    study_id,
+                    c.n,
+                    json.dumps(c.params),
+                    c.tag,
+                    c.parent,
+                    c.score,
+                    c.stderr,
+                    c.reason,
+                    json.dumps(c.runs),
+                    json.dumps(c.scores, sort_keys=True),
+                    time.time(),
+                    json.dumps(c.secondary, sort_keys=True),
+                ),
+            )
     except sqlite3.IntegrityError:
-        raise UserError(f"study {study_id}: candidate {c.n} was recorded by another process; "
-                        f"is the study being continued elsewhere?") from None
+        raise UserError(
+            f"study {study_id}: candidate {c.n} was recorded by another process; "
+            f"is the study being continued elsewhere?"
+        ) from None
 
 
 def candidates(ledger: Ledger, study_id: str) -> list[Candidate]:
     rows = ledger.db.execute("SELECT * FROM candidates WHERE study=? ORDER BY n", (study_id,)).fetchall()
-    return [Candidate(r["n"], json.loads(r["params"]), r["tag"], r["parent"], r["score"], r["stderr"], r["reason"],
-                      json.loads(r["runs"]), json.loads(r["scores"]), _secondary(r)) for r in rows]
+    return [
+        Candidate(
+            r["n"],
+            json.loads(r["params"]),
+            r["tag"],
+            r["parent"],
+            r["score"],
+            r["stderr"],
+            r["reason"],
+            json.loads(r["runs"]),
+            json.loads(r["scores"]),
+            _secondary(r),
+        )
+        for r in rows
+    ]
 
 
 def _secondary(row: sqlite3.Row) -> dict[str, float | None]:

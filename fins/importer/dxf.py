@@ -23,8 +23,8 @@ ANNOTATIONS = ("DIMENSION", "ARC_DIMENSION", "LARGE_RADIAL_DIMENSION", "LEADER",
 def mm_per_unit(insunits: object) -> float:
     """mm per drawing unit for a `$INSUNITS` code (0, unitless, is taken as mm)."""
     try:
-        code = int(insunits)
-        return 1.0 if code == 0 else units.conversion_factor(code, units.MM)
+        code = int(insunits)  # type: ignore[call-overload]  # ValueError/TypeError below
+        return 1.0 if code == 0 else units.conversion_factor(code, units.MM)  # type: ignore[arg-type]
     except (TypeError, ValueError, IndexError):
         raise OutlineError(f"$INSUNITS = {insunits!r} is not a unit code (0-24, 4 = mm)") from None
 
