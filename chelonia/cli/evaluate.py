@@ -4,8 +4,9 @@ written as files."""
 from __future__ import annotations
 
 import textwrap
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional
+from typing import Any, Callable, Optional
 
 import typer
 from rich.table import Table
@@ -36,10 +37,8 @@ def eval_cmd(
     json_out: bool = JSON,
 ) -> None:
     """Execute each iteration's mean policy of RUN in ENV (the lab -> desert transfer) and store it."""
-    from chelonia.jobs.designs import load_design
     from chelonia.jobs.evaluations import evaluate
     from chelonia.jobs.loop import check_count, check_env
-    from chelonia.jobs.robot import cli_values
 
     check_env(env)
     check_count("--repeats", repeats)
@@ -48,21 +47,15 @@ def eval_cmd(
         row = led.run(run)
         if not led.iterations(row["id"]):
             raise UserError(f"run {row['id']} has no finished iteration to evaluate")
-        robot_env, values = None, None
-        if env == "hardware":
-            robot_env, values = connected_robot(
-                home, load_design(led, row["tag"]), robot, cli_values(port=port, camera=camera, reset=reset)
-            )
-        try:
-            res = evaluate(led, row["id"], env, repeats, env_options=values, env=robot_env)
-        except KeyboardInterrupt as e:
-            err_console.print(
-                f"{str(e) or 'interrupted'}; the results so far are kept (evaluation interrupted)", highlight=False
-            )
-            raise typer.Exit(getattr(e, "exit_code", 130))
-        finally:
-            if robot_env is not None:
-                robot_env.close()
+        robot = Robot(robot, port, camera, reset)
+        res = recorded(
+            home,
+            led,
+            row["tag"],
+            env,
+            robot,
+            lambda values, robot_env: evaluate(led, row["id"], env, repeats, env_options=values, env=robot_env),
+        )
     if json_out:
         print_json(res)
         return
@@ -138,30 +131,23 @@ def play_cmd(
     json_out: bool = JSON,
 ) -> None:
     """Execute one policy N times in ENV; the trials are recorded in the ledger as an evaluation."""
-    from chelonia.jobs.designs import load_design
     from chelonia.jobs.loop import check_env
     from chelonia.jobs.policies import play, policy_source
-    from chelonia.jobs.robot import cli_values
 
     check_env(env)
     home = home_to_write()
     with Ledger(home) as led:
-        robot_env, values = None, None
-        if env == "hardware":
-            doc = policy_source(led, source, iteration, best)
-            robot_env, values = connected_robot(
-                home, load_design(led, doc["design"]), robot, cli_values(port=port, camera=camera, reset=reset)
-            )
-        try:
-            res = play(led, source, env, repeats, iteration, best, env_options=values, env=robot_env)
-        except KeyboardInterrupt as e:
-            err_console.print(
-                f"{str(e) or 'interrupted'}; the trials so far are kept (evaluation interrupted)", highlight=False
-            )
-            raise typer.Exit(getattr(e, "exit_code", 130)) from None
-        finally:
-            if robot_env is not None:
-                robot_env.close()
+        tag = policy_source(led, source, iteration, best)["design"] if env == "hardware" else None
+        res = recorded(
+            home,
+            led,
+            tag,
+            env,
+            Robot(robot, port, camera, reset),
+            lambda values, robot_env: play(
+                led, source, env, repeats, iteration, best, env_options=values, env=robot_env
+            ),
+        )
     if json_out:
         print_json(res)
         return
@@ -171,3 +157,37 @@ def play_cmd(
     console.print(t)
     if res["recorded_reward"] is not None:
         console.print(f"recorded in {res['recorded_env']}: {res['recorded_reward']:.4f} cm", highlight=False)
+
+
+@dataclass(frozen=True)
+class Robot:
+    """The robot options of a command that executes policies: the robot file and what overrides it."""
+
+    file: Optional[Path]
+    port: Optional[str]
+    camera: Optional[str]
+    reset: Optional[str]
+
+
+def recorded(
+    home: Path, led: Ledger, tag: Optional[str], env: str, robot: Robot, execute: Callable[[Optional[dict], Any], dict]
+) -> dict:
+    """`execute(env_options, robot_env)`, with design `tag`'s robot connected for --env hardware (its settings from
+    the robot file, as `learn` takes them) and closed after; an interrupt keeps the trials recorded so far."""
+    from chelonia.jobs.designs import load_design
+    from chelonia.jobs.robot import cli_values
+
+    robot_env, values = None, None
+    if env == "hardware":
+        given = cli_values(port=robot.port, camera=robot.camera, reset=robot.reset)
+        robot_env, values = connected_robot(home, load_design(led, tag), robot.file, given)
+    try:
+        return execute(values, robot_env)
+    except KeyboardInterrupt as e:
+        err_console.print(
+            f"{str(e) or 'interrupted'}; the results so far are kept (evaluation interrupted)", highlight=False
+        )
+        raise typer.Exit(getattr(e, "exit_code", 130)) from None
+    finally:
+        if robot_env is not None:
+            robot_env.close()
