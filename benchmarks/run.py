@@ -3,6 +3,7 @@
     python benchmarks/run.py            # the full set (several minutes)
     python benchmarks/run.py --quick    # fewer seeds and repeats
     python benchmarks/run.py sim loop   # some of them
+    python benchmarks/run.py body       # the planar body beside the six-degree-of-freedom one
     python benchmarks/run.py dem        # the DEM reference (LIGGGHTS; hours, so only when named)
     python benchmarks/run.py codesign   # a 40-candidate co-design study (minutes; only when named)
 
@@ -19,10 +20,11 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from benchmarks import codesign, common, dem, fabrication, learning, loop, sim  # noqa: E402
+from benchmarks import body, codesign, common, dem, fabrication, learning, loop, sim  # noqa: E402
 
-SUITES = {"fabrication": fabrication, "learning": learning, "sim": sim, "loop": loop, "dem": dem, "codesign": codesign}
-DEFAULT = ["fabrication", "learning", "sim", "loop"]
+SUITES = {"fabrication": fabrication, "learning": learning, "sim": sim, "body": body, "loop": loop, "dem": dem,
+          "codesign": codesign}
+DEFAULT = ["fabrication", "learning", "sim", "body", "loop"]
 HEAD = (f"# chelonia benchmarks\n\nMachine: {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}. Each section is one suite's latest run (`python benchmarks/run.py NAME`); "
         "compare ratios within a section, not absolute times across sections.\n\n")

@@ -56,6 +56,7 @@ class ServoDrive:
     supply_v: tuple[float, float, float]  # minimum, recommended, maximum
     margin_units: float
     band_units: float
+    no_load_current_a: float = 0.0  # at rated_v and the no-load speed (0: not stated by the datasheet)
 
 
 @dataclass(frozen=True)
@@ -144,11 +145,11 @@ PROFILES: dict[str, ServoProfile] = {
         spline_teeth=None, spline_socket_mm=None,
         protocol=2.0, model_number=350, position_units=1024, position_span_deg=300.0,
         control=XL320_TABLE,
-        # ROBOTIS e-manual, XL-320 specifications: stall 0.39 N m at 7.4 V, 1.1 A; no load 114 rpm at 7.4 V;
+        # ROBOTIS e-manual, XL-320 specifications: stall 0.39 N m at 7.4 V, 1.1 A; no load 114 rpm at 7.4 V, 0.18 A;
         # input 6-8.4 V, 7.4 V recommended. Controller: P gain 29 defaults to 32, which the e-manual's PID page
         # equates with a compliance slope of 32 position units (the table "Compliance Slope and PID")
         drive=ServoDrive(stall_torque_nm=0.39, no_load_rpm=114.0, stall_current_a=1.1, rated_v=7.4,
-                         supply_v=(6.0, 7.4, 8.4), margin_units=0.0, band_units=32.0),
+                         supply_v=(6.0, 7.4, 8.4), margin_units=0.0, band_units=32.0, no_load_current_a=0.18),
     ),
     "ax12a": ServoProfile(
         name="ax12a", model="ROBOTIS Dynamixel AX-12A",

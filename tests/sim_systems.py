@@ -31,7 +31,7 @@ class SubstepSystem:
         r, J = np.zeros(self.nu), np.zeros((self.nu, self.nu))
         K.residual(np.asarray(X, float), self.nu, self.m, self.el, self.ne, self.belly, self.cmd_err, self.a0,
                    self.scale_r, self.par, 1.0, jac, r, J, np.empty(3), np.empty((3, 3)),
-                   np.empty((3, 6 + K.MAX_MODES)), np.zeros(self.nu + 20))
+                   np.empty((3, K.DF_COLS)), np.zeros(self.nu + 20))
         return r, J
 
     def solve(self):
@@ -39,18 +39,20 @@ class SubstepSystem:
         n, it = K.solve_substep(self.cold.copy(), self.cold, self.scale, self.lo, self.hi, self.nu, self.m, self.el,
                                 self.ne, self.belly, self.cmd_err, self.a0, self.scale_r, self.par, 25, X, work,
                                 np.empty((self.nu, self.nu)), np.empty((self.nu, self.nu)),
-                                np.empty((self.nu, self.nu + 1)), np.empty((3, 3)), np.empty((3, 6 + K.MAX_MODES)))
+                                np.empty((self.nu, self.nu + 1)), np.empty((3, 3)), np.empty((3, K.DF_COLS)))
         return X, n, it
 
     def _displacement(self, i, X):
         nG = 2 + self.m
         side = int(self.el[i, K.C_SIDE])
-        d = np.array([X[0] - X[2] * self.el[i, K.C_PM + 1], X[1] + X[2] * self.el[i, K.C_PM], 0.0])
+        body = np.array(K._body_motion(np.asarray(X, float), *self.el[i, K.C_PM:K.C_PM + 3], self.par[K.P_COS_PITCH],
+                                       self.par[K.P_SIN_PITCH], self.par[K.P_UH_LAST], self.par[K.P_BODY] > 0.5))
+        own = np.zeros(3)
         if side >= 0:
-            xs = [X[4 + side], X[6 + side]] + [X[8 + side * self.m + k] for k in range(self.m)]
+            xs = [X[K.J0 + side], X[K.J0 + 2 + side]] + [X[K.M0 + side * self.m + k] for k in range(self.m)]
             for c, xc in enumerate(xs):
-                d += np.array([self.el[i, K.C_G + r * nG + c] for r in range(3)]) * xc
-        return d
+                own += np.array([self.el[i, K.C_G + r * nG + c] for r in range(3)]) * xc
+        return body + own, own
 
     def element_forces(self, X):
         """(forces (n, 3), their row in `positions`) of the fin elements at X (joint increments given)."""
@@ -61,8 +63,10 @@ class SubstepSystem:
             side = int(self.el[i, K.C_SIDE])
             if side < 0:
                 continue
-            d = self._displacement(i, X)
-            dc = self.el[i, K.C_SURF] - (self.el[i, K.C_PM + 2] + 0.5 * (d[2] - self.el[i, K.C_DP + 2])) - X[3]
+            d, own = self._displacement(i, X)
+            dc = self.el[i, K.C_SURF] - (self.el[i, K.C_PM + 2] + 0.5 * (own[2] - self.el[i, K.C_DP + 2])) - X[3]
+            if self.par[K.P_BODY] > 0.5:
+                dc += -self.par[K.P_COS_PITCH] * self.el[i, K.C_PM + 1] * X[4] + self.el[i, K.C_PM] * X[5]
             k = self.el[i, K.C_KA] * K.immersed_depth(dc, self.el[i, K.C_HZ], self.el[i, K.C_HZ + 1])[0]
             K.element_force(*d, self.el[i, K.C_E2], self.el[i, K.C_E2 + 1], *self.el[i, K.C_AB:K.C_AB + 6],
                             self.par[K.P_ALPHA1], k, self.par[K.P_EPS], f, jac, False)
@@ -87,7 +91,8 @@ class SubstepSystem:
         c = self.crawler
         E = len(c.fin_pts)
         out = np.empty((2 * E, 3))
-        Fr, Rb, Rf, p, n, G = np.empty(15), np.empty((3, 3)), np.empty((3, 3)), np.empty(3), np.empty(3), np.empty((3, 2 + K.MAX_MODES))
+        Fr, Rb, Rf, p, n, G = (np.empty(15), np.empty((3, 3)), np.empty((3, 3)), np.empty(3), np.empty(3),
+                               np.empty((3, 2 + K.MAX_MODES)))
         a = np.zeros(K.MAX_MODES)
         for side in range(2):
             K.limb_frame(c.geo, q[side], q[2 + side], Fr, Rb, Rf)
@@ -97,32 +102,41 @@ class SubstepSystem:
         return out
 
 
-def substep_system(c: Crawler, qm, dq, dt=0.05, uh=None, memory=None) -> SubstepSystem:
+def substep_system(c: Crawler, qm, dq, dt=0.05, uh=None, memory=None, att=(0.0, 0.0)) -> SubstepSystem:
     """The balance of a sub-step of duration dt whose joints are halfway through increments dq at qm;
     with the servo model its commands are 1.5 dq ahead of the joints at the sub-step's start. memory:
-    (committed depths, steps stirred at, this step) of the granular-memory grid, or None."""
+    (committed depths, steps stirred at, this step) of the granular-memory grid, or None; att: the
+    body's roll and pitch at the sub-step's start (rad)."""
     par, flags = c.parameters()
     m = int(flags[K.F_MODES])
-    nu = 8 + 2 * m
+    nu = K.M0 + 2 * m
     servo = flags[K.F_SERVO] == 1
     par = par.copy()
     par[K.P_EPS] = par[K.P_EPS] * dt / par[K.P_DT]
     par[K.P_DT] = dt
     E = len(c.fin_pts)
-    el = np.zeros((2 * E + len(c.apex_pts), K.N_COL))
+    el = np.zeros((2 * E + len(c.hull), K.N_COL))
     scratch = (np.empty(15), np.empty((3, 3)), np.empty((3, 3)), np.empty(3), np.empty(3),
-               np.empty((3, 2 + K.MAX_MODES)), np.empty(6))
+               np.empty((3, 2 + K.MAX_MODES)), np.empty(6), np.empty((3, 3)), np.empty(3), np.empty(3))
+    att = np.asarray(att, float)
+    R = np.empty((3, 3))
+    K.attitude(att[0], att[1], R)
+    par[K.P_COM_L:K.P_COM_L + 3] = R @ c.com
+    par[K.P_COS_PITCH], par[K.P_SIN_PITCH] = np.cos(att[1]), np.sin(att[1])
+    belly = np.zeros((len(c.belly_rows), K.N_BELLY))
+    belly[:, :3] = c.belly_rows[:, :3]
     psi = np.ascontiguousarray(c.fin_psi if m else np.zeros((E, 1)))
     dpsi = np.ascontiguousarray(c.fin_dpsi if m else np.zeros((E, 1)))
     uh = -par[K.P_SINK] if uh is None else uh
+    par[K.P_UH_LAST] = uh
     dq = np.asarray(dq, float)
-    ne, dmax, pull, top = K.assemble(0, np.asarray(qm, float), dq, np.zeros(2 * K.MAX_MODES), m, np.zeros(3), uh, par,
-                                     c.geo, np.ascontiguousarray(c.fin_pts), c.fin_area, np.ascontiguousarray(c.fin_size),
-                                     psi, dpsi, c.apex_rows(), False, np.zeros((1, 2, 2)), np.zeros((1, 2, 2)),
+    ne, dmax, pull, top = K.assemble(0, np.asarray(qm, float), dq, np.zeros(2 * K.MAX_MODES), m, np.zeros(3), att, uh,
+                                     par, c.geo, np.ascontiguousarray(c.fin_pts), c.fin_area,
+                                     np.ascontiguousarray(c.fin_size), psi, dpsi, c.hull, c.belly_rows, belly, False,
+                                     np.zeros((1, 2, 2)), np.zeros((1, 2, 2)),
                                      memory is not None, *(memory or (np.zeros((1, 1)), np.zeros((1, 1), dtype=np.int64),
                                                                       0)), el, scratch)
     scale, scale_r, lo, hi, cold = np.ones(nu), np.ones(nu), np.empty(nu), np.empty(nu), np.empty(nu)
-    K.unknowns(nu, dmax, pull, top, dq, servo, par[K.P_BELLY_K], uh, par, scale, scale_r, lo, hi, cold)
+    K.unknowns(nu, dmax, pull, top, dq, servo, par[K.P_BELLY_K], uh, att, par, scale, scale_r, lo, hi, cold)
     cmd_err = 1.5 * dq if servo else dq
-    belly = np.column_stack([c.belly_pts, c.belly_share])
     return SubstepSystem(c, el, ne, nu, m, par, scale, scale_r, lo, hi, cold, cmd_err, np.zeros(2 * m), belly)

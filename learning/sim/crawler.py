@@ -11,12 +11,18 @@ Model (granular-rft.md, "a fast quasi-static crawler model", extended to the rob
 - Kinematics: body pose . shoulder . R(base axis, q_base) . fin joint . R(fin axis, q_fin) . fin frame
   (deflection along the fin's normal); each fin is rasterised into area elements that follow its
   outline; the right limb mirrors the left.
-- Each control step is split into sub-steps; per sub-step the body's planar increment and height, the
-  four joint increments and the fins' bending solve one balance (`kernel.residual`), with element
-  forces by RFT on each element's displacement over the sub-step, regularised by
-  |d| / sqrt(|d|^2 + eps^2), eps a grain diameter per control step. The body height is a static
-  equilibrium variable: its change does not move the elements through the sand. An element's depth is
-  its mean depth over its area, so it enters the sand smoothly.
+- The body (`SimConfig.body`): "rigid6", a rigid body with six degrees of freedom resting in the
+  ground — its planar increment (x, y, yaw) and its height, roll and pitch solve the three forces and
+  three moments about its origin, the weight acting at the centre of mass; its belly is an array of
+  area elements each at its own depth (bearing support and Coulomb friction), its rim and apex RFT
+  elements at their own depth and attitude, so a pitched or sunk body plows. "planar" (model 2): x, y,
+  yaw and height, no roll or pitch, the belly's support lumped.
+- Each control step is split into sub-steps; per sub-step the body's unknowns, the four joint
+  increments and the fins' bending solve one balance (`kernel.residual`), with element forces by RFT
+  on each element's displacement over the sub-step, regularised by |d| / sqrt(|d|^2 + eps^2), eps a
+  grain diameter per control step. The body's height and attitude are static equilibrium variables:
+  their change does not move the elements through the sand (a body resting on the ground). An
+  element's depth is its mean depth over its area, so it enters the sand smoothly.
 - Every rollout marches through its sub-steps in order (ground fields, granular memory and the servo
   state all follow the body's own path); rollouts run in parallel.
 Units inside: cm, N, rad, s.
@@ -34,7 +40,9 @@ from learning.sim.media import Medium, sample_fields
 from learning.sim.morphology import JOINTS, Morphology
 from learning.protocol import command_path
 
-SIM_VERSION = "2"  # the physics: a run records it, and results of different versions are not mixed
+SIM_VERSION = "2"  # the default body's physics: a run records it, and results of different versions are not mixed
+BODIES = ("rigid6", "planar")  # rigid6: six degrees of freedom (model 3); planar: model 2's body
+VERSIONS = {"rigid6": "3", "planar": "2"}  # the model version each body gives
 G = 9.81  # m/s^2
 SAND_MARGIN = 5.0  # elements higher than 5 static sinkages above the surface are left out of the balance
 BELLY_SMOOTH = 0.2  # the belly's support is rounded over +-0.2 static sinkages where it lifts off
@@ -46,8 +54,12 @@ class SimConfig:
     substeps: int = 2  # sub-steps per control step
     grade: float = 2.0  # sub-step k ends at step_s (k / substeps)^grade: > 1 packs them where the servos move
     fin_grid: tuple[int, int] = (6, 5)  # fin elements: strips along the span, bands across each strip
-    belly_grid: tuple[int, int] = (3, 2)
+    belly_grid: tuple[int, int] = (3, 2)  # the planar body's friction points
+    hull_grid: tuple[int, int] = (4, 3)  # the rigid body's belly elements (depth linear over each, integrated exactly)
     apex_grid: tuple[int, int] = (2, 3)  # along the flap, across it
+    rim_cm: float = 6.0  # the rigid body's rim is cut into elements at most this long (its edges are straight)
+    body: str = "planar"  # planar (model 2) | rigid6 (six degrees of freedom, model 3)
+    fin_force_scale: float = 1.0  # a diagnostic: the medium's force on the fins alone times this
     modes: int = 1  # bending modes per fin (0: rigid fins)
     servo: bool = True  # the servo model (False: joints follow their commands)
     compliance: bool = True  # fins bend (False: rigid)
@@ -55,8 +67,15 @@ class SimConfig:
     tol: float = 1e-8  # on the residuals, in units of the weight and the stall torque
 
     def __post_init__(self) -> None:
-        if self.substeps < 1 or min(self.fin_grid) < 1 or min(self.belly_grid) < 1 or min(self.apex_grid) < 1:
+        if self.substeps < 1 or min(self.fin_grid) < 1 or min(self.belly_grid) < 1 or min(self.apex_grid) < 1 \
+                or min(self.hull_grid) < 1:
             raise ValueError(f"SimConfig: substeps and grids must be >= 1 (got {self})")
+        if self.body not in BODIES:
+            raise ValueError(f"body = {self.body!r}: must be one of {', '.join(BODIES)}")
+        for name, lo, hi in (("rim_cm", 0.1, 100.0), ("fin_force_scale", 1e-3, 1e3)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and np.isfinite(v) and lo <= v <= hi):
+                raise ValueError(f"{name} = {v!r}: must be a number in [{lo:g}, {hi:g}]")
         if not 0 <= self.modes <= MAX_MODES:
             raise ValueError(f"SimConfig.modes = {self.modes}: must be in [0, {MAX_MODES}]")
 
@@ -104,16 +123,49 @@ def equivalent_extent(piece) -> tuple[float, float]:
     return float(np.sqrt(12 * vx)), float(np.sqrt(12 * vy))
 
 
+def rim_rows(belly: Polygon, hinge_x: float, thickness: float, piece: float) -> np.ndarray:
+    """(n, N_HULL) hull rows of the belly's rim: its outline (cm) but the edge on the apex's hinge line
+    (x = hinge_x, where the apex flap continues the plate), cut into pieces at most `piece` long, each
+    a vertical face as tall as the plate (`thickness`) with its outward normal. None if thickness is 0."""
+    if thickness <= 0:
+        return np.zeros((0, K.N_HULL))
+    ring = np.asarray(belly.exterior.coords)
+    if not belly.exterior.is_ccw:
+        ring = ring[::-1]
+    rows = []
+    for p0, p1 in zip(ring[:-1], ring[1:]):
+        if abs(p0[0] - hinge_x) < 1e-9 and abs(p1[0] - hinge_x) < 1e-9:
+            continue
+        edge = p1 - p0
+        length = float(np.hypot(*edge))
+        n = max(1, int(np.ceil(length / piece - 1e-9)))
+        t = edge / length
+        for k in range(n):
+            mid = p0 + edge * (k + 0.5) / n
+            row = np.zeros(K.N_HULL)
+            row[K.H_P:K.H_P + 3] = (mid[0], mid[1], 0.5 * thickness)
+            row[K.H_AREA] = length / n * thickness
+            row[K.H_W1:K.H_W1 + 3] = (0.0, 0.0, 0.5 * thickness)
+            row[K.H_W2:K.H_W2 + 3] = (0.5 * length / n * t[0], 0.5 * length / n * t[1], 0.0)
+            row[K.H_N:K.H_N + 3] = (t[1], -t[0], 0.0)  # outward for a counter-clockwise ring
+            row[K.H_KIND] = K.RIM
+            rows.append(row)
+    return np.array(rows).reshape(-1, K.N_HULL)
+
+
 def unit(axis) -> np.ndarray:
     a = np.asarray(axis, dtype=float)
     return a / np.linalg.norm(a)
 
 
+HOLD_SLIP = 0.5  # a fin holds while its immersed area moves through the grains less than half its stroke
+STROKE_SHARE = 0.01  # a fin strokes while it pushes the body forward by more than 1 % of the weight
+
+
 @dataclass
 class SimResult:
     reward: np.ndarray  # (H,) forward displacement, cm
-    path: np.ndarray  # (H, S+1, 3) body x, y (cm), yaw (rad) after each sub-step
-    sinkage: np.ndarray  # (H, S) body height h, cm (negative: sunk)
+    pose: np.ndarray  # (H, S+1, 6) body x, y (cm), height (cm; negative: sunk), roll, pitch, yaw (rad)
     fin_force: np.ndarray  # (H, S, 3) total fin force on the body, N
     belly_load: np.ndarray  # (H, S) belly support, N
     commanded: np.ndarray  # (H, T+1, 4) joint commands, rad ([:, 0] the starting pose)
@@ -124,11 +176,46 @@ class SimResult:
     energy: np.ndarray  # (H,) electrical energy of the four servos, J (0 without a servo model)
     residual: np.ndarray  # (H, S) residual norm of each sub-step's balance
     converged: np.ndarray  # (H,) every sub-step solved to tolerance
+    fin_thrust: np.ndarray  # (H, S, 2) each fin's forward force on the body, N
+    fin_travel: np.ndarray  # (H, S, 2, 2) each fin's immersion-weighted motion through the grains, and its stroke's
+    hull_force: np.ndarray  # (H, S, 3) the apex's and the rim's force on the body, N
+    belly_friction: np.ndarray  # (H, S, 2) the belly's friction on the body, N
+    iterations: np.ndarray  # (H, S) Newton iterations of each sub-step
+    durations: np.ndarray  # (S,) seconds of each sub-step
+    weight: float = 0.0  # N
     substeps: int = 1
+
+    @property
+    def path(self) -> np.ndarray:
+        """(H, S+1, 3) the body's planar path: x, y (cm), yaw (rad)."""
+        return self.pose[..., [0, 1, 5]]
+
+    @property
+    def sinkage(self) -> np.ndarray:
+        """(H, S) body height after each sub-step, cm (negative: sunk)."""
+        return self.pose[:, 1:, 2]
 
     def at_steps(self, a: np.ndarray) -> np.ndarray:
         """Per-sub-step values (H, S + 1, ...) at the end of each control step (H, T + 1, ...)."""
         return a[:, :: self.substeps]
+
+    def stroking(self) -> np.ndarray:
+        """(H, S, 2) where each fin pushes the body forward by more than STROKE_SHARE of the weight."""
+        return self.fin_thrust > STROKE_SHARE * self.weight
+
+    def slip(self) -> np.ndarray:
+        """(H, S, 2) each fin's motion through the grains over its stroke's (0: anchored, 1: the body
+        does not move); NaN where the fin is not immersed."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(self.fin_travel[..., 1] > 0, self.fin_travel[..., 0] / self.fin_travel[..., 1], np.nan)
+
+    def hold_share(self) -> np.ndarray:
+        """(H,) the share of stroke time (both fins) in which the stroking fin holds (slip < HOLD_SLIP)."""
+        w = self.stroking() * self.durations[None, :, None]
+        hold = w * (np.nan_to_num(self.slip(), nan=1.0) < HOLD_SLIP)
+        total = w.sum(axis=(1, 2))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(total > 0, hold.sum(axis=(1, 2)) / total, np.nan)
 
 
 class QVError(ValueError):
@@ -151,8 +238,10 @@ class Crawler:
         self.fin_psi, self.fin_dpsi = self.fin.at(self.fin_pts[:, 0])
         belly = Polygon(np.asarray(m.belly_mm) * cm)
         self.belly_area = belly.area
-        pts, areas, _ = raster(belly, *cfg.belly_grid)
+        rigid = cfg.body == "rigid6"
+        pts, areas, sizes = raster(belly, *(cfg.hull_grid if rigid else cfg.belly_grid))
         self.belly_pts, self.belly_share = pts, areas / areas.sum()
+        self.belly_rows = np.column_stack([pts, self.belly_share, sizes])  # (P, 5): x, y, share, extents
         # apex flap: the upturned plate ahead of its hinge
         na, nw = cfg.apex_grid
         L, Wd, th = m.apex_length_mm * cm, m.apex_width_mm * cm, np.radians(m.apex_upturn_deg)
@@ -161,9 +250,18 @@ class Crawler:
         U, V = np.meshgrid(u, v, indexing="ij")
         self.apex_pts = np.stack([m.apex_hinge_x_mm * cm + U.ravel() * np.cos(th), V.ravel(),
                                   U.ravel() * np.sin(th)], axis=-1)
-        self.apex_area = np.full(len(self.apex_pts), L * Wd / (na * nw))
-        self.apex_normal = np.array([-np.sin(th), 0.0, np.cos(th)])
-        self.apex_half_height = np.full(len(self.apex_pts), 0.5 * L / na * np.sin(th))
+        apex = np.zeros((len(self.apex_pts), K.N_HULL))
+        apex[:, K.H_P:K.H_P + 3] = self.apex_pts
+        apex[:, K.H_AREA] = L * Wd / (na * nw)
+        apex[:, K.H_W1:K.H_W1 + 3] = 0.5 * L / na * np.array([np.cos(th), 0.0, np.sin(th)])
+        apex[:, K.H_W2:K.H_W2 + 3] = 0.5 * Wd / nw * np.array([0.0, 1.0, 0.0])
+        apex[:, K.H_N:K.H_N + 3] = np.array([-np.sin(th), 0.0, np.cos(th)])
+        apex[:, K.H_KIND] = K.APEX
+        self.thickness_cm = (m.belly_thickness_mm or sum(layer[0] for layer in m.fin_layers)) * cm
+        rim = rim_rows(belly, m.apex_hinge_x_mm * cm, self.thickness_cm, cfg.rim_cm) if rigid else np.zeros((0, K.N_HULL))
+        self.hull = np.ascontiguousarray(np.vstack([apex, rim]))
+        c = belly.centroid
+        self.com = np.asarray(m.com_mm, dtype=float) * cm if m.com_mm else np.array([c.x, c.y, 0.0])
         self.weight = m.mass_kg * G
         self.limits = np.asarray(m.limits_rad, dtype=float)
         self.length_cm = float(np.ptp(np.asarray(m.belly_mm)[:, 0]) * cm)
@@ -235,6 +333,11 @@ class Crawler:
         par[K.P_SMOOTH_Z] = 0.5 * med.grain_mm * 0.1  # the surface is rough on the scale of a grain
         par[K.P_ZETA0] = zeta0
         par[K.P_COHESION] = med.cohesion_stress
+        par[K.P_COM:K.P_COM + 3] = self.com
+        par[K.P_BODY] = float(cfg.body == "rigid6")
+        par[K.P_FIN_SCALE] = cfg.fin_force_scale
+        par[K.P_COM_L:K.P_COM_L + 3] = self.com
+        par[K.P_COS_PITCH] = 1.0
         par[K.N_PAR:K.N_PAR + mcount * mcount] = self.fin.K.ravel()
         par[K.N_PAR + mcount * mcount:] = med.coef
         flags = np.zeros(K.N_FLAGS, dtype=np.int64)
@@ -246,18 +349,6 @@ class Crawler:
         flags[K.F_SUB] = cfg.substeps
         flags[K.F_NCELL] = 2 * half_cells
         return par, flags
-
-    def apex_rows(self) -> np.ndarray:
-        """(na, 13): point, area, vertical half-extent, e2 and the tilt terms of the apex elements."""
-        ab = np.empty(6)
-        e2 = K.tilt_terms(np.ascontiguousarray(self.medium.coef), *self.apex_normal, ab)
-        rows = np.empty((len(self.apex_pts), 13))
-        rows[:, :3] = self.apex_pts
-        rows[:, 3] = self.apex_area
-        rows[:, 4] = self.apex_half_height
-        rows[:, 5:7] = e2
-        rows[:, 7:] = ab
-        return rows
 
     def simulate(self, q: np.ndarray, rng: np.random.Generator | None = None) -> SimResult:
         """Run H trajectories q (H, T, 4) rad; rng draws the ground of heterogeneous media."""
@@ -275,26 +366,28 @@ class Crawler:
         else:
             zf, sf = fields.zeta, fields.surface
             par[K.P_FIELD_ORIGIN], par[K.P_FIELD_CELL] = fields.origin_cm, fields.cell_cm
-        pose, height = np.zeros((H, S + 1, 3)), np.zeros((H, S))
+        pose = np.zeros((H, S + 1, 6))
         joints, torque, speed = np.zeros((H, S + 1, 4)), np.zeros((H, S, 4)), np.zeros((H, S, 4))
-        defl, force, belly = np.zeros((H, S, 2)), np.zeros((H, S, 3)), np.zeros((H, S))
+        defl, force, sides = np.zeros((H, S, 2)), np.zeros((H, S, 3)), np.zeros((H, S, 2, 3))
+        hull, belly = np.zeros((H, S, 5)), np.zeros((H, S))
         norm, iters = np.zeros((H, S)), np.zeros((H, S), dtype=np.int64)
         m = self.fin.modes
         psi = np.ascontiguousarray(self.fin_psi if m else np.zeros((len(self.fin_pts), 1)))
         dpsi = np.ascontiguousarray(self.fin_dpsi if m else np.zeros((len(self.fin_pts), 1)))
         tip = self.fin.psi_tip if m else np.zeros(1)
         K.march(np.ascontiguousarray(cmd), flags, par, self.geo, np.ascontiguousarray(self.fin_pts), self.fin_area,
-                np.ascontiguousarray(self.fin_size), psi, dpsi, tip, self.apex_rows(),
-                np.column_stack([self.belly_pts, self.belly_share]), zf, sf, pose, height, joints, torque, speed,
-                defl, force, belly, norm, iters)
+                np.ascontiguousarray(self.fin_size), psi, dpsi, tip, self.hull, np.ascontiguousarray(self.belly_rows),
+                zf, sf, pose, joints, torque, speed, defl, force, sides, hull, belly, norm, iters)
         torque_nm = torque / 100.0
         energy = np.zeros(H)
         if self.servo is not None:
             energy = (self.servo.power(torque_nm, speed) * self.substep_durations()[None, :, None]).sum(axis=(1, 2))
-        return SimResult(reward=pose[:, -1, 0] - pose[:, 0, 0], path=pose, sinkage=height, fin_force=force,
-                         belly_load=belly, commanded=cmd, joints=joints, torque=torque_nm, speed=speed,
-                         deflection=defl, energy=energy, residual=norm,
-                         converged=(norm <= 10 * cfg.tol).all(axis=1), substeps=cfg.substeps)
+        return SimResult(reward=pose[:, -1, 0] - pose[:, 0, 0], pose=pose, fin_force=force, belly_load=belly,
+                         commanded=cmd, joints=joints, torque=torque_nm, speed=speed, deflection=defl, energy=energy,
+                         residual=norm, converged=(norm <= 10 * cfg.tol).all(axis=1), fin_thrust=sides[..., 0],
+                         fin_travel=sides[..., 1:], hull_force=hull[..., :3], belly_friction=hull[..., 3:],
+                         iterations=iters, durations=self.substep_durations(T), weight=self.weight,
+                         substeps=cfg.substeps)
 
 
 def compile_kernels() -> None:

@@ -14,11 +14,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from learning.protocol import Rollouts, split_overrides
-from learning.sim.crawler import SIM_VERSION, Crawler, SimConfig, SimResult
+from learning.sim.crawler import SIM_VERSION, VERSIONS, Crawler, SimConfig, SimResult
 from learning.sim.media import DESERT_DAYS, Medium, medium
 from learning.sim.morphology import JOINTS, Morphology
 
 BALANCE_TOL = 0.02  # a sub-step off balance by more than 2 % of the weight (or of a stall torque) is a failure
+CONTINUOUS_SHARE = 0.2  # of stall torque: the most for stable continuous motion (ROBOTIS XL-320 e-manual, "Specifications")
+
+
+def bad_time(res: SimResult, h: int) -> float:
+    """The time (s) at the end of rollout h's worst-balanced sub-step."""
+    return float(np.cumsum(res.durations)[int(np.argmax(res.residual[h]))])
 
 
 @dataclass(frozen=True)
@@ -52,6 +58,7 @@ class SimEnv:
         if self.config.servo and self.morphology.servo is None:
             self.config = dataclasses.replace(self.config, servo=False)
         self.crawler = Crawler(self.morphology, self.medium, self.config)
+        self.version = VERSIONS[self.config.body]
 
     @property
     def dt(self) -> float:
@@ -70,6 +77,11 @@ class SimEnv:
         torque = res.torque.reshape(len(res.reward), -1, res.substeps, 4).mean(axis=2)  # per control step
         worst = res.residual.max(axis=1)
         valid = np.isfinite(res.reward) & (worst <= BALANCE_TOL)
+        hold = res.hold_share()
+        pose = res.pose
+        if stall is not None:  # the share of time some joint works above the continuous-duty torque
+            over = (np.abs(res.torque) > CONTINUOUS_SHARE * stall).any(axis=2)
+            overload = (over * res.durations[None, :]).sum(axis=1) / res.durations.sum()
         info = []
         for h in range(len(res.reward)):
             d = {
@@ -78,6 +90,9 @@ class SimEnv:
                 "yaw_deg": float(np.degrees(res.path[h, -1, 2])),
                 "max_sinkage_cm": float(max(0.0, -res.sinkage[h].min())),
                 "max_lift_cm": float(max(0.0, res.sinkage[h].max())),
+                "roll_range_deg": [float(v) for v in np.degrees([pose[h, :, 3].min(), pose[h, :, 3].max()])],
+                "pitch_range_deg": [float(v) for v in np.degrees([pose[h, :, 4].min(), pose[h, :, 4].max()])],
+                "hold_share": None if np.isnan(hold[h]) else float(hold[h]),
                 "converged": bool(res.converged[h]),
                 "worst_balance": float(worst[h]),
                 "energy_j": float(res.energy[h]),
@@ -90,8 +105,9 @@ class SimEnv:
             }
             if stall is not None:
                 d["stall_share"] = float(np.abs(res.torque[h]).max() / stall)
+                d["overload_share"] = float(overload[h])
             if not valid[h]:
                 d["reason"] = (f"simulator: no quasi-static balance in a sub-step (off by {worst[h]:.3g} of the "
-                               f"weight): the fins lifted the body where no equilibrium exists")
+                               f"weight or stall torque) at t = {bad_time(res, h):.2f} s")
             info.append(d)
         return Rollouts(res.reward.copy(), valid, info)

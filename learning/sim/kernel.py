@@ -5,14 +5,17 @@ All compiled code that calls other compiled code lives in this one file, so numb
 which watches only the file a function is defined in, is never stale.
 
 Each sub-step solves one force balance for the unknowns
-    X = (dx, dy, dyaw, h | dq_fin_left, dq_fin_right, dq_base_left, dq_base_right | a_left (m), a_right (m)):
-the body's planar increment and height, the joint increments the servos achieve, and the fins' bending
-amplitudes (m Ritz modes per fin). Equations: net force and yaw moment on the body (fins, apex, belly
-support and friction, weight); per joint, servo torque + the medium's generalised force on the joint
-= 0 (a quasi-static joint); per mode, K a = the medium's generalised force on the mode. Newton with the
-exact Jacobian of these residuals. The element law follows Li, Zhang & Goldman (Science 2013) with the
-sideways projection of Treers, Cao & Stuart (RA-L 2021), regularised by |v| / sqrt(|v|^2 + v_eps^2).
-Units: cm, N, rad, s.
+    X = (dx, dy, dyaw, h, droll, dpitch | dq_fin_left, dq_fin_right, dq_base_left, dq_base_right
+         | a_left (m), a_right (m)):
+the body's planar increment, its height and the increments of its roll and pitch, the joint
+increments the servos achieve, and the fins' bending amplitudes (m Ritz modes per fin). Equations:
+the three forces and the three moments on the body about its origin (fins, apex, hull rim, belly
+support and friction, the weight at the centre of mass); per joint, servo torque + the medium's
+generalised force on the joint = 0 (a quasi-static joint); per mode, K a = the medium's generalised
+force on the mode. The planar body (model 2) pins roll and pitch at zero and lumps the belly's support.
+Newton with the exact Jacobian of these residuals. The element law follows Li, Zhang & Goldman
+(Science 2013) with the sideways projection of Treers, Cao & Stuart (RA-L 2021), regularised by
+|v| / sqrt(|v|^2 + v_eps^2). Units: cm, N, rad, s.
 """
 from __future__ import annotations
 
@@ -29,19 +32,39 @@ P_WEIGHT, P_LENGTH, P_SINK, P_DT, P_TAU, P_W0, P_MARGIN, P_BAND = 0, 1, 2, 3, 4,
 P_ISTALL, P_VOLT, P_MU, P_EPS, P_ALPHA1, P_TOL, P_BELLY_K, P_BELLY_W = 8, 9, 10, 11, 12, 13, 14, 15
 P_KAPPA, P_COH_KEEP, P_CELL, P_ORIGIN, P_MARGIN_Z, P_SMOOTH_Z, P_ZETA0, P_COHESION = 16, 17, 18, 19, 20, 21, 22, 23
 P_FIELD_ORIGIN, P_FIELD_CELL, P_GRADE, P_BELLY_C = 24, 25, 26, 27
-N_PAR = 28
+# the six-degree-of-freedom body: the centre of mass (body frame, 3), the body model (0 planar,
+# 1 rigid6), a diagnostic scale of the medium's force on the fins alone
+P_COM, P_BODY, P_FIN_SCALE = 28, 31, 32
+# set per sub-step: the centre of mass in the level frame (at the last attitude, 3), cos and sin of the
+# pitch, the height at the sub-step's start
+P_COM_L, P_COS_PITCH, P_SIN_PITCH, P_UH_LAST = 33, 36, 37, 38
+N_PAR = 39
 # flags (`flags`, int64): servo model on, number of modes per fin, heterogeneous ground, granular memory,
 # Newton iterations, sub-steps per control step, memory grid cells per side, pre-disturbed start steps
 F_SERVO, F_MODES, F_HETERO, F_MEMORY, F_ITERS, F_SUB, F_NCELL, F_PRESTIR = 0, 1, 2, 3, 4, 5, 6, 7
 N_FLAGS = 8
 # element rows of one system: midpoint (3), predicted displacement (3), vertical half-extents (2), e2 (2),
-# tilt terms (6), zeta area, cohesion area, surface, side (-1: apex), its index on its fin (or the apex),
+# tilt terms (6), zeta area, cohesion area, surface, side (-1: apex, -2: hull rim), its index on its fin (or hull),
 # then 3 x (2 + m) columns of d position / d (q_fin, q_base, a_1..a_m) of the element's own side
 C_PM, C_DP, C_HZ, C_E2, C_AB, C_KA, C_KC, C_SURF, C_SIDE, C_ELEM, C_G = 0, 3, 6, 8, 10, 16, 17, 18, 19, 20, 21
 MAX_MODES = 3
+NB = 6  # body unknowns: dx, dy, dyaw, h, droll, dpitch
+J0 = NB  # the four joints' unknowns start here
+M0 = NB + 4  # the fins' modes start here
+APEX, RIM = -1, -2  # the side of a hull element
+# hull rows (body frame): point (3), area, two half-extent vectors in its plane (3 + 3), unit normal (3), kind
+H_P, H_AREA, H_W1, H_W2, H_N, H_KIND = 0, 3, 4, 7, 10, 13
+N_HULL = 14
+# belly rows: x, y, share of the belly (planar); then, assembled per sub-step for the rigid body, the
+# point's height, zeta area, cohesion area, surface, and the half-extents of its depth over its area
+B_X, B_Y, B_SHARE, B_Z, B_KA, B_KC, B_SURF, B_W1, B_W2 = 0, 1, 2, 3, 4, 5, 6, 7, 8
+N_BELLY = 9
 JOINT_SCALE = 1e-2  # rad: the smallest unit of the joint increments (and their residuals)
 CONTINUATION_ITERS = 8  # Newton iterations per stage of the regulariser continuation
+LM_ITERS = 200  # Levenberg-Marquardt iterations where Newton found no balance
+LOAD_STAGES = 4  # stages of the continuation in the fins' load
 MAX_STEP = 8.0  # a Newton step moves no unknown by more than this many units
+MAX_TILT = 1.2  # rad: the body's roll and pitch are sought within +-69 deg
 MAX_LOAD = 3.0  # a servo's load is sought within +-3 stall torques (beyond 1 it is back-driven)
 N_COL = C_G + 3 * (2 + MAX_MODES)
 
@@ -492,55 +515,92 @@ def limb(geo, F, side, loc, a, m, psi, dpsi, p, n, G):
 
 
 # one system: residual and Jacobian ----------------------------------------------------------------
+DF_COLS = NB + 2 + MAX_MODES  # dF's columns: the body's unknowns, then one side's joints and modes
+
+
+@njit(cache=True, fastmath=FAST, error_model="numpy")
+def _gate(ndot, eps):
+    """(g, dg / d ndot) of the leading-surface rule, g = 1/2 (1 + ndot / sqrt(ndot^2 + eps^2)): a rim
+    face resists only when it moves into the grains (outward normal . displacement > 0)."""
+    q = math.sqrt(ndot * ndot + eps * eps)
+    return 0.5 * (1.0 + ndot / q), 0.5 * eps * eps / (q * q * q)
+
+
+@njit(cache=True, fastmath=FAST, error_model="numpy")
+def _body_motion(X, rx, ry, rz, cp, sp, uh_last, rigid):
+    """The displacement (dx, dy, dz) of a point r of the body over the sub-step: the planar increment
+    and yaw; for the rigid body also its rise and its tilt, a small rotation about the body origin by
+    droll about the pitched x axis (cos pitch, 0, -sin pitch) and dpitch about y."""
+    dx = X[0] - X[2] * ry
+    dy = X[1] + X[2] * rx
+    if not rigid:
+        return dx, dy, 0.0
+    wx, wy, wz = X[4] * cp, X[5], -X[4] * sp
+    return dx + wy * rz - wz * ry, dy + wz * rx - wx * rz, X[3] - uh_last + wx * ry - wy * rx
+
+
 @njit(cache=True, fastmath=FAST, error_model="numpy")
 def residual(X, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, soften, want_jac, r, J, f, jf, dF, cols):
     """Residual r (nu,) of the sub-step's balance at X and, with want_jac, its Jacobian J (nu, nu).
 
-    X: body (dx, dy, dyaw, h), then per joint the torque it supplies over its stall torque (with the
-    servo model: the joint turns by servo_increment under that load) or its increment (without), then
-    the fins' bending increments. el (ne, N_COL) the element rows; belly (P, 3): px, py, share;
+    X: body (dx, dy, dyaw, h, droll, dpitch), then per joint the torque it supplies over its stall
+    torque (with the servo model: the joint turns by servo_increment under that load) or its increment
+    (without), then the fins' bending increments. Rows: force x, y, yaw moment, force z, roll and pitch
+    moments about the body origin, the joints', the modes'. el (ne, N_COL) the element rows, in the
+    level frame (yawed with the body, at its last attitude); belly (P, N_BELLY) the belly's rows;
     cmd_err (4): the command minus the joint angles at the sub-step's start (with the servo model) or
     the prescribed increments (without); a0 (2 m) the bending amplitudes at the start; scale_r (nu)
     the residuals' units (weight, length x weight, stall torque); soften multiplies the regulariser
-    (continuation). f (3), jf (3, 3), dF (3, 6 + MAX_MODES), cols (14 + MAX_MODES) are scratch."""
+    (continuation). The rigid body moves every element with it: its planar increment, its rise
+    h - h_last and its tilt, a small rotation about the body origin (`_body_motion`), so an element's
+    depth is z + h + cos(pitch) y droll - x dpitch and its displacement through the grains the body's
+    motion plus the joints'. The planar body (model 2) pins droll = dpitch = 0, lumps the belly's
+    support, and its height is static: it changes depths but moves no element through the grains.
+    f (3), jf (3, 3), dF (3, DF_COLS), cols (nu + 20) are scratch."""
     for i in range(nu):
         r[i] = 0.0
         if want_jac:
             for j in range(nu):
                 J[i, j] = 0.0
-    ux, uy, upsi, uh = X[0], X[1], X[2], X[3]
+    ux, uy, upsi, uh, uro, upi = X[0], X[1], X[2], X[3], X[4], X[5]
+    rigid = par[P_BODY] > 0.5
+    cp = par[P_COS_PITCH]
     eps = par[P_EPS] * soften
     alpha1 = par[P_ALPHA1]
     dt = par[P_DT]
     tau = par[P_TAU]
-    nloc = 4 + 2 + m
-    # each joint's increment and its derivative in the unknown (cols[6 + MAX_MODES:] as scratch)
+    nloc = NB + 2 + m
+    jinc = NB + 2 + MAX_MODES  # cols[jinc + j]: joint j's increment, cols[jinc + 4 + j]: its derivative
     for j in range(4):
         if tau > 0.0:
-            d, dl = servo_step(cmd_err[j], X[4 + j], dt, par[P_W0], par[P_MARGIN], par[P_BAND])
+            d, dl = servo_step(cmd_err[j], X[J0 + j], dt, par[P_W0], par[P_MARGIN], par[P_BAND])
         else:
-            d, dl = X[4 + j], 1.0
-        cols[6 + MAX_MODES + j] = d
-        cols[10 + MAX_MODES + j] = dl
+            d, dl = X[J0 + j], 1.0
+        cols[jinc + j] = d
+        cols[jinc + 4 + j] = dl
+    sp = par[P_SIN_PITCH]
     for i in range(ne):
         side = int(el[i, C_SIDE])
         rx = el[i, C_PM]
         ry = el[i, C_PM + 1]
-        dx = ux - upsi * ry
-        dy = uy + upsi * rx
-        dz = 0.0
+        rz = el[i, C_PM + 2]
+        dx, dy, dz = _body_motion(X, rx, ry, rz, cp, sp, par[P_UH_LAST], rigid)
+        jz = 0.0  # the joints' and the bending's part of dz
         if side >= 0:
-            cols[4] = 4 + side  # q_fin of this side
-            cols[5] = 6 + side  # q_base
+            cols[NB] = J0 + side  # q_fin of this side
+            cols[NB + 1] = J0 + 2 + side  # q_base
             for k in range(m):
-                cols[6 + k] = 8 + side * m + k
+                cols[NB + 2 + k] = M0 + side * m + k
             for c in range(2 + m):
-                xc = cols[6 + MAX_MODES + side + 2 * c] if c < 2 else X[int(cols[4 + c])]
+                xc = cols[jinc + side + 2 * c] if c < 2 else X[int(cols[NB + c])]
                 dx += el[i, C_G + c] * xc
                 dy += el[i, C_G + (2 + m) + c] * xc
-                dz += el[i, C_G + 2 * (2 + m) + c] * xc
-        zmid = el[i, C_PM + 2] + 0.5 * (dz - el[i, C_DP + 2])
+                jz += el[i, C_G + 2 * (2 + m) + c] * xc
+        dz += jz
+        zmid = rz + 0.5 * (jz - el[i, C_DP + 2])
         dc = el[i, C_SURF] - zmid - uh
+        if rigid:
+            dc += -cp * ry * uro + rx * upi
         w1, w2 = el[i, C_HZ], el[i, C_HZ + 1]
         depth, slope = immersed_depth(dc, w1, w2)
         kc = el[i, C_KC]
@@ -550,48 +610,115 @@ def residual(X, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, soften, want_ja
         k = el[i, C_KA] * depth + kc * frac
         if k <= 0.0:
             continue
+        fs = par[P_FIN_SCALE] if side >= 0 else 1.0
+        k *= fs
         element_force(dx, dy, dz, el[i, C_E2], el[i, C_E2 + 1], el[i, C_AB], el[i, C_AB + 1], el[i, C_AB + 2],
                       el[i, C_AB + 3], el[i, C_AB + 4], el[i, C_AB + 5], alpha1, k, eps, f, jf, want_jac)
+        if side == RIM:  # the leading-surface rule on the hull's rim (e2 its outward normal)
+            g, gp = _gate(el[i, C_E2] * dx + el[i, C_E2 + 1] * dy, eps)
+            for row in range(3):
+                if want_jac:
+                    jf[row, 0] = g * jf[row, 0] + f[row] * gp * el[i, C_E2]
+                    jf[row, 1] = g * jf[row, 1] + f[row] * gp * el[i, C_E2 + 1]
+                    jf[row, 2] = g * jf[row, 2]
+                f[row] *= g
         r[0] += f[0]
         r[1] += f[1]
         r[2] += rx * f[1] - ry * f[0]
         r[3] += f[2]
+        if rigid:
+            r[4] += ry * f[2] - rz * f[1]
+            r[5] += rz * f[0] - rx * f[2]
         if side >= 0:
             for c in range(2 + m):
                 g = el[i, C_G + c] * f[0] + el[i, C_G + (2 + m) + c] * f[1] + el[i, C_G + 2 * (2 + m) + c] * f[2]
-                r[int(cols[4 + c])] += g
+                r[int(cols[NB + c])] += g
         if not want_jac:
             continue
-        # dF / dX over the element's columns: body (ux, uy, upsi, uh), then its side's joints and modes
-        dkd = (el[i, C_KA] * slope + kc * dfrac) / k  # d ln k / d depth
+        # dF / dX over the element's columns: body (ux, uy, upsi, uh, uroll, upitch), then its side's
+        # joints and modes
+        dkd = (el[i, C_KA] * slope + kc * dfrac) * fs / k  # d ln k / d depth
         for row in range(3):
             dF[row, 0] = jf[row, 0]
             dF[row, 1] = jf[row, 1]
             dF[row, 2] = -ry * jf[row, 0] + rx * jf[row, 1]
             dF[row, 3] = -f[row] * dkd
+            dF[row, 4] = 0.0
+            dF[row, 5] = 0.0
+            if rigid:  # the body's height and tilt move the element, and change its depth
+                dF[row, 3] += jf[row, 2]
+                dF[row, 4] = (jf[row, 0] * sp * ry - jf[row, 1] * (sp * rx + cp * rz) + jf[row, 2] * cp * ry
+                              - f[row] * dkd * cp * ry)
+                dF[row, 5] = jf[row, 0] * rz - jf[row, 2] * rx + f[row] * dkd * rx
         if side >= 0:
             for c in range(2 + m):
                 gx = el[i, C_G + c]
                 gy = el[i, C_G + (2 + m) + c]
                 gz = el[i, C_G + 2 * (2 + m) + c]
-                chain = cols[10 + MAX_MODES + side + 2 * c] if c < 2 else 1.0
+                chain = cols[jinc + 4 + side + 2 * c] if c < 2 else 1.0
                 for row in range(3):
-                    dF[row, 4 + c] = (jf[row, 0] * gx + jf[row, 1] * gy + jf[row, 2] * gz
-                                      - 0.5 * gz * f[row] * dkd) * chain
-        ncol = 4 if side < 0 else nloc
+                    dF[row, NB + c] = (jf[row, 0] * gx + jf[row, 1] * gy + jf[row, 2] * gz
+                                       - 0.5 * gz * f[row] * dkd) * chain
+        ncol = NB if side < 0 else nloc
         for c in range(ncol):
-            col = c if c < 4 else int(cols[c])
+            col = c if c < NB else int(cols[c])
             J[0, col] += dF[0, c]
             J[1, col] += dF[1, c]
             J[2, col] += rx * dF[1, c] - ry * dF[0, c]
             J[3, col] += dF[2, c]
+            if rigid:
+                J[4, col] += ry * dF[2, c] - rz * dF[1, c]
+                J[5, col] += rz * dF[0, c] - rx * dF[2, c]
             if side >= 0:
                 for cc in range(2 + m):
-                    row = int(cols[4 + cc])
+                    row = int(cols[NB + cc])
                     J[row, col] += (el[i, C_G + cc] * dF[0, c] + el[i, C_G + (2 + m) + cc] * dF[1, c]
                                     + el[i, C_G + 2 * (2 + m) + cc] * dF[2, c])
-    # belly: support k_b max(0, -h) (plus the cohesion c_b where it touches) rounded off where it lifts,
-    # regularised Coulomb friction
+    if rigid:
+        _rigid_belly(ux, uy, upsi, uh, uro, upi, cp, sp, belly, par, eps, want_jac, r, J)
+        r[4] -= par[P_WEIGHT] * par[P_COM_L + 1]
+        r[5] += par[P_WEIGHT] * par[P_COM_L]
+    else:
+        _planar_belly(ux, uy, upsi, uh, belly, par, eps, want_jac, r, J)
+        for row in (4, 5):  # roll and pitch pinned at zero
+            r[row] = X[row]
+            if want_jac:
+                J[row, row] = 1.0
+    r[3] -= par[P_WEIGHT]
+    # joints: the torque the servo supplies balances the medium's generalised force, tau L + Q = 0;
+    # without the servo model the increment is prescribed
+    for j in range(4):
+        row = J0 + j
+        if tau > 0.0:
+            r[row] += tau * X[row]
+            if want_jac:
+                J[row, row] += tau
+        else:
+            r[row] = X[row] - cmd_err[j]
+            if want_jac:
+                for c in range(nu):
+                    J[row, c] = 0.0
+                J[row, row] = 1.0
+    # modes: the medium's generalised force minus the elastic restoring force K a
+    for s2 in range(2):
+        for k in range(m):
+            row = M0 + s2 * m + k
+            for l2 in range(m):
+                kv = par[N_PAR + k * m + l2]
+                r[row] -= kv * (a0[s2 * m + l2] + X[M0 + s2 * m + l2])
+                if want_jac:
+                    J[row, M0 + s2 * m + l2] -= kv
+    for i in range(nu):
+        r[i] /= scale_r[i]
+        if want_jac:
+            for j in range(nu):
+                J[i, j] /= scale_r[i]
+
+
+@njit(cache=True, fastmath=FAST, error_model="numpy")
+def _planar_belly(ux, uy, upsi, uh, belly, par, eps, want_jac, r, J):
+    """The planar body's belly (model 2): support k_b max(0, -h) (plus the cohesion c_b where it
+    touches) rounded off where it lifts, and regularised Coulomb friction shared over its points."""
     sp, dsp = smooth_positive(-uh, par[P_BELLY_W])
     N = par[P_BELLY_K] * sp
     dN = -par[P_BELLY_K] * dsp
@@ -601,12 +728,12 @@ def residual(X, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, soften, want_ja
         dN -= par[P_BELLY_C] * dfr
     mu = par[P_MU]
     for p in range(belly.shape[0]):
-        px = belly[p, 0]
-        py = belly[p, 1]
+        px = belly[p, B_X]
+        py = belly[p, B_Y]
         bx = ux - upsi * py
         by = uy + upsi * px
         bn = math.sqrt(bx * bx + by * by + eps * eps)
-        c = mu * belly[p, 2]
+        c = mu * belly[p, B_SHARE]
         s = c * N / bn
         r[0] -= s * bx
         r[1] -= s * by
@@ -631,37 +758,58 @@ def residual(X, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, soften, want_ja
             J[0, 3] += gx
             J[1, 3] += gy
             J[2, 3] += px * gy - py * gx
-    r[3] += N - par[P_WEIGHT]
+    r[3] += N
     if want_jac:
         J[3, 3] += dN
-    # joints: the torque the servo supplies balances the medium's generalised force, tau L + Q = 0;
-    # without the servo model the increment is prescribed
-    for j in range(4):
-        row = 4 + j
-        if tau > 0.0:
-            r[row] += tau * X[row]
-            if want_jac:
-                J[row, row] += tau
-        else:
-            r[row] = X[row] - cmd_err[j]
-            if want_jac:
-                for c in range(nu):
-                    J[row, c] = 0.0
-                J[row, row] = 1.0
-    # modes: the medium's generalised force minus the elastic restoring force K a
-    for s2 in range(2):
-        for k in range(m):
-            row = 8 + s2 * m + k
-            for l2 in range(m):
-                kv = par[N_PAR + k * m + l2]
-                r[row] -= kv * (a0[s2 * m + l2] + X[8 + s2 * m + l2])
-                if want_jac:
-                    J[row, 8 + s2 * m + l2] -= kv
-    for i in range(nu):
-        r[i] /= scale_r[i]
-        if want_jac:
-            for j in range(nu):
-                J[i, j] /= scale_r[i]
+
+
+@njit(cache=True, fastmath=FAST, error_model="numpy")
+def _rigid_belly(ux, uy, upsi, uh, uro, upi, cp, sp, belly, par, eps, want_jac, r, J):
+    """The rigid body's belly, element by element at its own depth: the bearing support of the
+    grains under it (RFT's resistance to a horizontal plate pressed down, zeta |z| per area, plus the
+    cohesion where it touches), and Coulomb friction mu_b on that support against its sliding."""
+    mu = par[P_MU]
+    for p in range(belly.shape[0]):
+        px, py, pz = belly[p, B_X], belly[p, B_Y], belly[p, B_Z]
+        dc = belly[p, B_SURF] - pz - uh - cp * py * uro + px * upi
+        depth, slope = immersed_depth(dc, belly[p, B_W1], belly[p, B_W2])
+        N = belly[p, B_KA] * depth
+        dNd = belly[p, B_KA] * slope
+        if belly[p, B_KC] > 0.0:
+            fr, dfr = immersed_fraction(dc, belly[p, B_W1], belly[p, B_W2])
+            N += belly[p, B_KC] * fr
+            dNd += belly[p, B_KC] * dfr
+        if N <= 0.0 and dNd <= 0.0:
+            continue
+        bx = ux - upsi * py + upi * pz + uro * sp * py  # the horizontal motion of the point (_body_motion)
+        by = uy + upsi * px - uro * (sp * px + cp * pz)
+        bn = math.sqrt(bx * bx + by * by + eps * eps)
+        s = mu * N / bn
+        fx, fy = -s * bx, -s * by
+        r[0] += fx
+        r[1] += fy
+        r[2] += px * fy - py * fx
+        r[3] += N
+        r[4] += py * N - pz * fy
+        r[5] += pz * fx - px * N
+        if not want_jac:
+            continue
+        ixx = -s * (1.0 - bx * bx / (bn * bn))
+        iyy = -s * (1.0 - by * by / (bn * bn))
+        ixy = s * bx * by / (bn * bn)
+        for c in range(6):
+            # d (bx, by) / d X_c, and d depth / d (h, droll, dpitch) = -1, -cos(pitch) y, x
+            ax = 1.0 if c == 0 else (-py if c == 2 else (sp * py if c == 4 else (pz if c == 5 else 0.0)))
+            ay = 1.0 if c == 1 else (px if c == 2 else (-(sp * px + cp * pz) if c == 4 else 0.0))
+            dN = 0.0 if c < 3 else dNd * (-1.0 if c == 3 else (-cp * py if c == 4 else px))
+            dfx = ixx * ax + ixy * ay - mu * bx / bn * dN
+            dfy = ixy * ax + iyy * ay - mu * by / bn * dN
+            J[0, c] += dfx
+            J[1, c] += dfy
+            J[2, c] += px * dfy - py * dfx
+            J[3, c] += dN
+            J[4, c] += py * dN - pz * dfy
+            J[5, c] += pz * dfx - px * dN
 
 
 # the Newton solve of one sub-step ------------------------------------------------------------------
@@ -688,7 +836,7 @@ def _norm(r, nu):
 def newton(x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, soften, iters, work, J, Jt, M, jf, dF):
     """Damped Newton on the scaled unknowns x (nu,), in place, with the exact Jacobian at every trial
     point; each unknown is clamped to [lo, hi] (scaled). Returns (max-norm of the residual, iterations).
-    work (7, >= nu), J, Jt (nu, nu), M (nu, nu + 1), jf (3, 3), dF (3, 6 + MAX_MODES) are scratch."""
+    work (7, >= nu), J, Jt (nu, nu), M (nu, nu + 1), jf (3, 3), dF (3, DF_COLS) are scratch."""
     X, r, rt, step, f, cols = work[0], work[1], work[2], work[3], work[4], work[5]
     for j in range(nu):
         X[j] = x[j] * scale[j]
@@ -730,6 +878,65 @@ def newton(x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, so
         m0 = m1
         n0 = _norm(r, nu)
     return n0, k
+
+
+@njit(cache=True, error_model="numpy")
+def levenberg(x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, iters, work, J, M, jf, dF):
+    """Levenberg-Marquardt on the scaled unknowns x (nu,), in place (Marquardt's diagonal scaling,
+    Nocedal & Wright, Numerical Optimization, 2nd ed., 2006, sec. 10.3), each unknown clamped to
+    [lo, hi]: slower than Newton but it descends where Newton's step leaves the basin (a body lifting
+    onto its fins). Returns (max-norm of the residual, iterations). work (7, >= nu), J (nu, nu),
+    M (nu, nu + 1), jf (3, 3), dF (3, DF_COLS) are scratch."""
+    X, f, cols = work[0], work[4], work[5]
+    r, rt, g, step, xt = np.empty(nu), np.empty(nu), np.empty(nu), np.empty(nu), np.empty(nu)
+    A, Jd = np.empty((nu, nu)), np.empty((nu, nu))
+    for j in range(nu):
+        X[j] = x[j] * scale[j]
+    residual(X, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, 1.0, True, r, J, f, jf, dF, cols)
+    for i in range(nu):
+        for j in range(nu):
+            J[i, j] *= scale[j]
+    cost = 0.0
+    for i in range(nu):
+        cost += r[i] * r[i]
+    lam = 1e-3
+    tol = par[P_TOL]
+    k = 0
+    while k < iters and _norm(r, nu) > tol:
+        k += 1
+        for i in range(nu):
+            g[i] = 0.0
+            for l in range(nu):
+                g[i] -= J[l, i] * r[l]
+            for j in range(nu):
+                a = 0.0
+                for l in range(nu):
+                    a += J[l, i] * J[l, j]
+                A[i, j] = a
+        for i in range(nu):
+            A[i, i] += lam * max(A[i, i], 1e-12)
+        if not solve_dense(A, g, step, nu, M):
+            break
+        for i in range(nu):
+            xt[i] = min(max(x[i] + step[i], lo[i]), hi[i])
+            X[i] = xt[i] * scale[i]
+        residual(X, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, 1.0, True, rt, Jd, f, jf, dF, cols)
+        ct = 0.0
+        for i in range(nu):
+            ct += rt[i] * rt[i]
+        if ct < cost:
+            cost = ct
+            for i in range(nu):
+                x[i] = xt[i]
+                r[i] = rt[i]
+                for j in range(nu):
+                    J[i, j] = Jd[i, j] * scale[j]
+            lam = max(lam / 3.0, 1e-12)
+        else:
+            lam *= 4.0
+            if lam > 1e12:
+                break
+    return _norm(r, nu), k
 
 
 @njit(cache=True, error_model="numpy")
@@ -838,9 +1045,10 @@ def solve_substep(guess, cold, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0,
                   work, J, Jt, M, jf, dF):
     """The sub-step's unknowns into X_out (nu,) by Newton from three starts, best merit first: the
     guess, the cold guess and the anchored one (the body moving as if the fins were anchored); if none
-    converges, from the best with the body's height first settled to the vertical balance (the fins can
-    lift the body off its belly between two sub-steps); then by continuation from a softer regulariser
-    (32, 16, ..., 1 times eps). Where no start balances exactly (a quasi-static balance need not exist
+    converges, by continuation in the fins' load (from the body at rest, the fins' force raised in
+    LOAD_STAGES stages); then by Levenberg-Marquardt from each start; then by Newton with the body's height first settled
+    to the vertical balance (the fins can lift the body off its belly between two sub-steps); then by
+    continuation from a softer regulariser (32, 16, ..., 1 times eps). Where no start balances exactly (a quasi-static balance need not exist
     when the fins lift the body), the closest iterate is returned with its residual norm; the caller
     decides what that means. Returns (residual norm, iterations)."""
     x = work[6]
@@ -858,35 +1066,57 @@ def solve_substep(guess, cold, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0,
     order = _rank(starts, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, scale, work, J, jf, dF, merit)
     n, total = _newton_from(starts, order, x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, iters,
                             work, J, Jt, M, jf, dF)
-    if n > tol:
-        best = np.empty(nu)
-        best_n = _keep(x, n, best, np.inf, nu)
+    best_n = _keep(x, n, X_out, np.inf, nu)  # X_out holds the closest iterate (scaled) until the end
+    if n > tol:  # continuation in the fins' load: from the body resting on the ground, the fins' force
+        # on it raised in stages, each stage's balance the next one's start
+        full = par[P_FIN_SCALE]
+        for j in range(nu):
+            x[j] = cold[j]
+        for stage in range(1, LOAD_STAGES + 1):
+            par[P_FIN_SCALE] = full * stage / LOAD_STAGES
+            n, kk = newton(x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, 1.0, iters, work,
+                           J, Jt, M, jf, dF)
+            total += kk
+            if n > tol:
+                n, kk = levenberg(x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, LM_ITERS, work,
+                                  J, M, jf, dF)
+                total += kk
+                if n > tol:
+                    break
+        par[P_FIN_SCALE] = full
+        best_n = _keep(x, n, X_out, best_n, nu)
+    for k in order:  # Levenberg-Marquardt from each start in turn
+        if n <= tol:
+            break
+        for j in range(nu):
+            x[j] = starts[k, j]
+        n, kk = levenberg(x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, LM_ITERS, work, J, M,
+                          jf, dF)
+        total += kk
+        best_n = _keep(x, n, X_out, best_n, nu)
+    if n > tol:  # the height settled first
         settle_height(starts[order[0]], lo[3], hi[3], nu, m, el, ne, belly, cmd_err, a0, scale_r, par, scale, work,
                       J, jf, dF)
         n, kk = _newton_from(starts, order[:1], x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par,
                              iters, work, J, Jt, M, jf, dF)
         total += kk
-        best_n = _keep(x, n, best, best_n, nu)
-        if n > tol:
-            for j in range(nu):
-                x[j] = starts[order[0], j]
-            soften = 32.0
-            while soften >= 1.0:
-                n, kk = newton(x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, soften,
-                               CONTINUATION_ITERS, work, J, Jt, M, jf, dF)
-                total += kk
-                soften *= 0.5
-            n, kk = newton(x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, 1.0, iters, work,
-                           J, Jt, M, jf, dF)
+        best_n = _keep(x, n, X_out, best_n, nu)
+    if n > tol:  # continuation from a softer regulariser
+        for j in range(nu):
+            x[j] = starts[order[0], j]
+        soften = 32.0
+        while soften >= 1.0:
+            n, kk = newton(x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, soften,
+                           CONTINUATION_ITERS, work, J, Jt, M, jf, dF)
             total += kk
-            best_n = _keep(x, n, best, best_n, nu)
-        if n > tol:  # none balanced exactly: the closest
-            for j in range(nu):
-                x[j] = best[j]
-            n = best_n
-    for j in range(nu):
-        X_out[j] = x[j] * scale[j]
-    return n, total
+            soften *= 0.5
+        n, kk = newton(x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, 1.0, iters, work,
+                       J, Jt, M, jf, dF)
+        total += kk
+        best_n = _keep(x, n, X_out, best_n, nu)
+    for j in range(nu):  # the closest (where none balanced exactly), unscaled
+        X_out[j] *= scale[j]
+    return best_n, total
 
 
 @njit(cache=True, error_model="numpy")
@@ -920,17 +1150,49 @@ def _mark(grid, x0, y0, x1, y1, depth, origin, cell, n):
 
 
 @njit(cache=True, error_model="numpy")
-def assemble(h, qm, dq_pred, a, m, pose_mid, uh_last, par, geo, fin_loc, fin_area, fin_size, fin_psi, fin_dpsi,
-             apex, hetero, zeta_field, surf_field, memory, committed, stirred_at, step, el, scratch):
-    """The element rows el of rollout h's sub-step: both fins at the predicted mid-sub-step joint angles
-    qm (4) and bending a (2 MAX_MODES), the apex; each on the ground under it (the body at its
-    predicted mid-sub-step pose (x, y, yaw)), weakened where granular memory says the ground was
-    stirred (committed: how deep each cell was stirred, stirred_at: the control step it last was; a
-    cell stirred in the step before this one is ground the element is still moving through, not
-    ground it came back to). Elements far above the surface are left out. Returns (count, largest predicted element
-    displacement, the most the elements could pull the body down, the height at which nothing touches).
-    scratch: Fr (15), Rb, Rf (3, 3), p, n (3), G (3, 2 + MAX_MODES), ab (6), in a tuple."""
-    Fr, Rb, Rf, p, nrm, G, ab = scratch
+def attitude(roll, pitch, R):
+    """R (3, 3) = R_y(pitch) R_x(roll): body-frame vectors into the level frame (yawed with the body,
+    z up). Angles as in ROS REP 103 (x forward, y left, z up): roll > 0 lowers the right side, pitch > 0
+    lowers the nose."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    R[0, 0], R[0, 1], R[0, 2] = cp, sp * sr, sp * cr
+    R[1, 0], R[1, 1], R[1, 2] = 0.0, cr, -sr
+    R[2, 0], R[2, 1], R[2, 2] = -sp, cp * sr, cp * cr
+
+
+@njit(cache=True, error_model="numpy")
+def _turn(R, v, out):
+    """out = R v for 3-vectors."""
+    for i in range(3):
+        out[i] = R[i, 0] * v[0] + R[i, 1] * v[1] + R[i, 2] * v[2]
+
+
+@njit(cache=True, error_model="numpy")
+def _ground(h, hetero, zeta_field, surf_field, par, x, y):
+    """(surface height, zeta multiplier) of rollout h's ground at world (x, y)."""
+    if not hetero:
+        return 0.0, 1.0
+    return (bilinear(surf_field, h, par[P_FIELD_ORIGIN], par[P_FIELD_CELL], x, y),
+            bilinear(zeta_field, h, par[P_FIELD_ORIGIN], par[P_FIELD_CELL], x, y))
+
+
+@njit(cache=True, error_model="numpy")
+def assemble(h, qm, dq_pred, a, m, pose_mid, att, uh_last, par, geo, fin_loc, fin_area, fin_size, fin_psi, fin_dpsi,
+             hull, belly0, bel, hetero, zeta_field, surf_field, memory, committed, stirred_at, step, el, scratch):
+    """The element rows el of rollout h's sub-step, in the level frame at the body's last attitude
+    att (roll, pitch): both fins at the predicted mid-sub-step joint angles qm (4) and bending a
+    (2 MAX_MODES), the hull's apex and (rigid body) rim elements hull (n, N_HULL); each on the ground
+    under it (the body at its predicted mid-sub-step pose (x, y, yaw)), weakened where granular memory
+    says the ground was stirred (committed: how deep each cell was stirred, stirred_at: the control
+    step it last was; a cell stirred in the step before this one is ground the element is still moving
+    through, not ground it came back to). Elements far above the surface are left out. The rigid body's
+    belly rows bel (P, N_BELLY) from the belly's points belly0 (P, 5: x, y, share, extent x, extent y).
+    Returns (count, largest predicted element displacement, the most the elements could pull the body
+    down, the height at which nothing touches).
+    scratch: Fr (15), Rb, Rf (3, 3), p, n (3), G (3, 2 + MAX_MODES), ab (6), R (3, 3), v, w (3)."""
+    Fr, Rb, Rf, p, nrm, G, ab, R, v, w = scratch
+    rigid = par[P_BODY] > 0.5
+    attitude(att[0], att[1], R)
     nc = committed.shape[0]
     zeta0 = par[P_ZETA0]
     coh0 = par[P_COHESION]
@@ -944,18 +1206,23 @@ def assemble(h, qm, dq_pred, a, m, pose_mid, uh_last, par, geo, fin_loc, fin_are
     coef = par[N_PAR + m * m:N_PAR + m * m + 9]
     for side in range(2):
         limb_frame(geo, qm[side], qm[2 + side], Fr, Rb, Rf)
-        span_z, chord_z = abs(Fr[6]), abs(Fr[7])
+        span_z = abs(R[2, 0] * Fr[0] + R[2, 1] * Fr[3] + R[2, 2] * Fr[6])
+        chord_z = abs(R[2, 0] * Fr[1] + R[2, 1] * Fr[4] + R[2, 2] * Fr[7])
         for e in range(fin_loc.shape[0]):
-            limb(geo, Fr, side, fin_loc[e], a[side * MAX_MODES:], m, fin_psi[e], fin_dpsi[e], p, nrm, G)
+            limb(geo, Fr, side, fin_loc[e], a[side * MAX_MODES:], m, fin_psi[e], fin_dpsi[e], v, w, G)
+            _turn(R, v, p)
+            _turn(R, w, nrm)
+            for c in range(nG):
+                for i in range(3):
+                    v[i] = G[i, c]
+                _turn(R, v, w)
+                for i in range(3):
+                    G[i, c] = w[i]
             hz0 = 0.5 * span_z * fin_size[e, 0]
             hz1 = 0.5 * chord_z * fin_size[e, 1]
             wx = xm + cm_ * p[0] - sm_ * p[1]
             wy = ym + sm_ * p[0] + cm_ * p[1]
-            surf = 0.0
-            zmul = 1.0
-            if hetero:
-                surf = bilinear(surf_field, h, par[P_FIELD_ORIGIN], par[P_FIELD_CELL], wx, wy)
-                zmul = bilinear(zeta_field, h, par[P_FIELD_ORIGIN], par[P_FIELD_CELL], wx, wy)
+            surf, zmul = _ground(h, hetero, zeta_field, surf_field, par, wx, wy)
             if p[2] - hz0 - hz1 > surf + par[P_MARGIN_Z]:
                 continue  # far above the surface: out of the balance
             kA = zeta0 * zmul * fin_area[e]
@@ -999,114 +1266,235 @@ def assemble(h, qm, dq_pred, a, m, pose_mid, uh_last, par, geo, fin_loc, fin_are
             top_max = max(top_max, top)
             pull += kA * max(top, 0.0) + kC
             ne += 1
-    for e in range(apex.shape[0]):
-        surf = 0.0
-        zmul = 1.0
-        if hetero:
-            wx = xm + cm_ * apex[e, 0] - sm_ * apex[e, 1]
-            wy = ym + sm_ * apex[e, 0] + cm_ * apex[e, 1]
-            surf = bilinear(surf_field, h, par[P_FIELD_ORIGIN], par[P_FIELD_CELL], wx, wy)
-            zmul = bilinear(zeta_field, h, par[P_FIELD_ORIGIN], par[P_FIELD_CELL], wx, wy)
-        if apex[e, 2] - apex[e, 4] > surf + par[P_MARGIN_Z]:
+    for e in range(hull.shape[0]):
+        kind = int(hull[e, H_KIND])
+        if kind == RIM and not rigid:
             continue
+        _turn(R, hull[e, H_P:H_P + 3], p)
+        _turn(R, hull[e, H_N:H_N + 3], nrm)
+        hz0 = abs(R[2, 0] * hull[e, H_W1] + R[2, 1] * hull[e, H_W1 + 1] + R[2, 2] * hull[e, H_W1 + 2])
+        hz1 = abs(R[2, 0] * hull[e, H_W2] + R[2, 1] * hull[e, H_W2 + 1] + R[2, 2] * hull[e, H_W2 + 2])
+        wx = xm + cm_ * p[0] - sm_ * p[1]
+        wy = ym + sm_ * p[0] + cm_ * p[1]
+        surf, zmul = _ground(h, hetero, zeta_field, surf_field, par, wx, wy)
+        if p[2] - hz0 - hz1 > surf + par[P_MARGIN_Z]:
+            continue
+        e2x, e2y = tilt_terms(coef, nrm[0], nrm[1], nrm[2], ab)
         row = el[ne]
         for c in range(3):
-            row[C_PM + c] = apex[e, c]
+            row[C_PM + c] = p[c]
             row[C_DP + c] = 0.0
-        row[C_HZ] = max(apex[e, 4], par[P_SMOOTH_Z])
-        row[C_HZ + 1] = 0.0
-        row[C_E2] = apex[e, 5]
-        row[C_E2 + 1] = apex[e, 6]
+        row[C_HZ] = max(hz0, par[P_SMOOTH_Z])
+        row[C_HZ + 1] = hz1
+        row[C_E2] = e2x
+        row[C_E2 + 1] = e2y
         for c in range(6):
-            row[C_AB + c] = apex[e, 7 + c]
-        row[C_KA] = zeta0 * zmul * apex[e, 3]
-        row[C_KC] = coh0 * apex[e, 3]
+            row[C_AB + c] = ab[c]
+        row[C_KA] = zeta0 * zmul * hull[e, H_AREA]
+        row[C_KC] = coh0 * hull[e, H_AREA]
         row[C_SURF] = surf
-        row[C_SIDE] = -1.0
+        row[C_SIDE] = kind
         row[C_ELEM] = e
-        top = surf - apex[e, 2] + apex[e, 4]
+        top = surf - p[2] + hz0 + hz1
         top_max = max(top_max, top)
         pull += row[C_KA] * max(top, 0.0) + row[C_KC]
         ne += 1
+    if rigid:
+        for q in range(belly0.shape[0]):
+            v[0], v[1], v[2] = belly0[q, 0], belly0[q, 1], 0.0
+            _turn(R, v, p)
+            wx = xm + cm_ * p[0] - sm_ * p[1]
+            wy = ym + sm_ * p[0] + cm_ * p[1]
+            surf, zmul = _ground(h, hetero, zeta_field, surf_field, par, wx, wy)
+            w1 = max(0.5 * abs(R[2, 0]) * belly0[q, 3], par[P_BELLY_W])
+            w2 = 0.5 * abs(R[2, 1]) * belly0[q, 4]
+            bel[q, B_X] = p[0]
+            bel[q, B_Y] = p[1]
+            bel[q, B_SHARE] = belly0[q, 2]
+            bel[q, B_Z] = p[2]
+            bel[q, B_KA] = zmul * par[P_BELLY_K] * belly0[q, 2]
+            bel[q, B_KC] = par[P_BELLY_C] * belly0[q, 2]
+            bel[q, B_SURF] = surf
+            bel[q, B_W1] = w1
+            bel[q, B_W2] = w2
+            top_max = max(top_max, surf - p[2] + w1 + w2)
     return ne, dmax, pull, top_max
 
 
 @njit(cache=True, error_model="numpy")
-def unknowns(nu, dmax, pull, top_max, dq_pred, servo, belly_k, uh_last, par, scale, scale_r, lo, hi, cold):
+def unknowns(nu, dmax, pull, top_max, dq_pred, servo, belly_k, uh_last, att, par, scale, scale_r, lo, hi, cold):
     """Units of the unknowns and residuals, bounds (scaled) and the cold guess of one sub-step: the
     body at rest at its static sinkage, the joints at their predicted increments, the fins as they were.
     The height's root is bracketed: above top_max nothing touches the sand; below the returned bound
-    the belly carries more than the weight plus any downward pull of the elements. With the servo
-    model the joints' unknowns are their loads, cold at zero (an unloaded servo)."""
+    the belly carries more than the weight plus any downward pull of the elements. Roll and pitch stay
+    within +-MAX_TILT. With the servo model the joints' unknowns are their loads, cold at zero (an
+    unloaded servo)."""
     weight, sink = par[P_WEIGHT], par[P_SINK]
+    rigid = par[P_BODY] > 0.5
     D = dmax + par[P_EPS]
     scale[0] = D
     scale[1] = D
     scale[2] = D / par[P_LENGTH]
     scale[3] = max(sink, abs(uh_last), 1e-3)  # where the fins lift the body, as high as it was
-    scale_r[0] = weight
-    scale_r[1] = weight
-    scale_r[2] = weight * par[P_LENGTH]
-    scale_r[3] = weight
-    m = (nu - 8) // 2
+    # a tilt that moves the body's ends by as much as its height or its fins' motion
+    tilt = 4.0 * max(scale[3], D) / par[P_LENGTH]
+    scale[4] = tilt if rigid else 1.0
+    scale[5] = tilt if rigid else 1.0
+    for j in range(6):
+        scale_r[j] = weight * par[P_LENGTH] if j in (2, 4, 5) else weight
+    if not rigid:
+        scale_r[4] = scale_r[5] = 1.0
+    m = (nu - M0) // 2
     for j in range(4):
         if servo:  # the joint's load over its stall torque, a torque balance
-            scale[4 + j] = 1.0
-            scale_r[4 + j] = par[P_TAU]
+            scale[J0 + j] = 1.0
+            scale_r[J0 + j] = par[P_TAU]
         else:  # its increment, prescribed
-            scale[4 + j] = max(abs(dq_pred[j]), JOINT_SCALE)
-            scale_r[4 + j] = scale[4 + j]
-    for j in range(8, nu):
-        k = (j - 8) % m
+            scale[J0 + j] = max(abs(dq_pred[j]), JOINT_SCALE)
+            scale_r[J0 + j] = scale[J0 + j]
+    for j in range(M0, nu):
+        k = (j - M0) % m
         scale[j] = max(weight / par[N_PAR + k * (m + 1)], 1e-6)
         scale_r[j] = weight
+    reach = 3.0 if not rigid else 3.0 + 2.0 * MAX_TILT * par[P_LENGTH] / D  # a tilting body carries its origin
     for j in range(nu):
-        lo[j] = -3.0 if j < 3 else -1e30
-        hi[j] = 3.0 if j < 3 else 1e30
-        if servo and 4 <= j < 8:
+        lo[j] = -reach if j < 3 else -1e30
+        hi[j] = reach if j < 3 else 1e30
+        if servo and J0 <= j < M0:
             lo[j], hi[j] = -MAX_LOAD, MAX_LOAD
         cold[j] = 0.0
-    lo[3] = (-2.0 * (weight + pull) / belly_k - par[P_BELLY_W]) / scale[3]
+    if rigid:
+        for j in range(2):
+            lo[4 + j] = (-MAX_TILT - att[j]) / scale[4 + j]
+            hi[4 + j] = (MAX_TILT - att[j]) / scale[4 + j]
+    lo[3] = -2.0 * (weight + pull) / belly_k - par[P_BELLY_W]
+    if rigid:  # a tilted body may rest on one edge with its origin lower
+        lo[3] -= (abs(att[0]) + abs(att[1])) * par[P_LENGTH]
+    lo[3] /= scale[3]
     hi[3] = top_max / scale[3]
     cold[3] = -sink / scale[3]
     for j in range(4):
-        cold[4 + j] = 0.0 if servo else dq_pred[j] / scale[4 + j]
+        cold[J0 + j] = 0.0 if servo else dq_pred[j] / scale[J0 + j]
+
+
+@njit(cache=True, fastmath=FAST, error_model="numpy")
+def solved_element(el, i, X, dq, m, par, eps, out, jf):
+    """Element i at the sub-step's solution X with joint increments dq (4): its force into out (3) and
+    (its displacement dx, dy, dz through the grains, that of the fins' own motion rx, ry, rz, its
+    immersion k = zeta |z| area, its depth), as `residual` computes them. jf (3, 3) is scratch."""
+    side = int(el[i, C_SIDE])
+    uh = X[3]
+    dx, dy, dz = _body_motion(X, el[i, C_PM], el[i, C_PM + 1], el[i, C_PM + 2], par[P_COS_PITCH], par[P_SIN_PITCH],
+                              par[P_UH_LAST], par[P_BODY] > 0.5)
+    ox, oy, oz = 0.0, 0.0, 0.0
+    nG = 2 + m
+    if side >= 0:
+        for c in range(nG):
+            xc = dq[side] if c == 0 else (dq[2 + side] if c == 1 else X[M0 + side * m + c - 2])
+            ox += el[i, C_G + c] * xc
+            oy += el[i, C_G + nG + c] * xc
+            oz += el[i, C_G + 2 * nG + c] * xc
+    dx += ox
+    dy += oy
+    dz += oz
+    dc = el[i, C_SURF] - (el[i, C_PM + 2] + 0.5 * (oz - el[i, C_DP + 2])) - uh
+    if par[P_BODY] > 0.5:
+        dc += -par[P_COS_PITCH] * el[i, C_PM + 1] * X[4] + el[i, C_PM] * X[5]
+    depth = immersed_depth(dc, el[i, C_HZ], el[i, C_HZ + 1])[0]
+    frac = immersed_fraction(dc, el[i, C_HZ], el[i, C_HZ + 1])[0] if el[i, C_KC] > 0.0 else 0.0
+    k = el[i, C_KA] * depth + el[i, C_KC] * frac
+    if side >= 0:
+        k *= par[P_FIN_SCALE]
+    for r in range(3):
+        out[r] = 0.0
+    if k > 0.0:
+        element_force(dx, dy, dz, el[i, C_E2], el[i, C_E2 + 1], el[i, C_AB], el[i, C_AB + 1], el[i, C_AB + 2],
+                      el[i, C_AB + 3], el[i, C_AB + 4], el[i, C_AB + 5], par[P_ALPHA1], k, eps, out, jf, False)
+        if side == RIM:
+            g = _gate(el[i, C_E2] * dx + el[i, C_E2 + 1] * dy, eps)[0]
+            for r in range(3):
+                out[r] *= g
+    return dx, dy, dz, ox, oy, oz, k, dc
+
+
+@njit(cache=True, error_model="numpy")
+def belly_at(X, belly, par, out):
+    """The belly's support and friction at the solution X into out (3): normal load, friction x, y."""
+    for r in range(3):
+        out[r] = 0.0
+    ux, uy, up, uh = X[0], X[1], X[2], X[3]
+    eps = par[P_EPS]
+    if par[P_BODY] > 0.5:
+        for p in range(belly.shape[0]):
+            px, py = belly[p, B_X], belly[p, B_Y]
+            dc = belly[p, B_SURF] - belly[p, B_Z] - uh - par[P_COS_PITCH] * py * X[4] + px * X[5]
+            N = belly[p, B_KA] * immersed_depth(dc, belly[p, B_W1], belly[p, B_W2])[0]
+            if belly[p, B_KC] > 0.0:
+                N += belly[p, B_KC] * immersed_fraction(dc, belly[p, B_W1], belly[p, B_W2])[0]
+            pz, cp, sp = belly[p, B_Z], par[P_COS_PITCH], par[P_SIN_PITCH]
+            bx = ux - up * py + X[5] * pz + X[4] * sp * py
+            by = uy + up * px - X[4] * (sp * px + cp * pz)
+            bn = math.sqrt(bx * bx + by * by + eps * eps)
+            out[0] += N
+            out[1] -= par[P_MU] * N * bx / bn
+            out[2] -= par[P_MU] * N * by / bn
+        return
+    N = par[P_BELLY_K] * smooth_positive(-uh, par[P_BELLY_W])[0] + \
+        par[P_BELLY_C] * immersed_fraction(-uh, par[P_BELLY_W], 0.0)[0]
+    out[0] = N
+    for p in range(belly.shape[0]):
+        px, py = belly[p, B_X], belly[p, B_Y]
+        bx, by = ux - up * py, uy + up * px
+        bn = math.sqrt(bx * bx + by * by + eps * eps)
+        out[1] -= par[P_MU] * belly[p, B_SHARE] * N * bx / bn
+        out[2] -= par[P_MU] * belly[p, B_SHARE] * N * by / bn
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def march(cmd, flags, par, geo, fin_loc, fin_area, fin_size, fin_psi, fin_dpsi, psi_tip, apex, belly,
-          zeta_field, surf_field, pose_out, height_out, q_out, torque_out, speed_out, defl_out, force_out,
-          belly_out, norm_out, iters_out):
+def march(cmd, flags, par, geo, fin_loc, fin_area, fin_size, fin_psi, fin_dpsi, psi_tip, hull, belly0,
+          zeta_field, surf_field, pose_out, q_out, torque_out, speed_out, defl_out, force_out, side_out,
+          hull_out, belly_out, norm_out, iters_out):
     """Every rollout through its sub-steps, in order, rollouts in parallel.
 
     cmd (H, T + 1, 4): the joint commands, cmd[:, 0] the starting pose, cmd[:, k + 1] held during
-    control step k; apex (na, 13): point (3), area, vertical half-extent, e2 (2), tilt terms (6);
-    zeta_field, surf_field (H, n, n): the heterogeneous ground's zeta multiplier and surface height
-    (read only when flagged). Outputs per sub-step b (S = T x sub-steps): pose_out (H, S + 1, 3)
-    x, y, yaw after it; height_out (H, S) body height; q_out (H, S + 1, 4) joint angles;
-    torque_out (H, S, 4) joint torque (N cm); speed_out (H, S, 4) joint speed (rad/s); defl_out
-    (H, S, 2) fin-tip deflection (cm); force_out (H, S, 3) fin force on the body; belly_out (H, S)
+    control step k; hull (n, N_HULL): the apex's and the rim's elements (body frame); belly0 (P, 5):
+    the belly's points x, y, share of its area, extents x, y; zeta_field, surf_field (H, n, n): the
+    heterogeneous ground's zeta multiplier and surface height (read only when flagged). Outputs per
+    sub-step b (S = T x sub-steps): pose_out (H, S + 1, 6) x, y, height, roll, pitch, yaw after it
+    (pose_out[:, 0] the start); q_out (H, S + 1, 4) joint angles; torque_out (H, S, 4) joint torque
+    (N cm); speed_out (H, S, 4) joint speed (rad/s); defl_out (H, S, 2) fin-tip deflection (cm);
+    force_out (H, S, 3) fin force on the body; side_out (H, S, 2, 3) per fin: its forward force on the
+    body, its immersion-weighted motion through the grains and that of its own stroke (cm);
+    hull_out (H, S, 5) the apex's and rim's force (3) and the belly's friction (2); belly_out (H, S)
     belly support; norm_out, iters_out (H, S) residual norm and Newton iterations."""
     H, T = cmd.shape[0], cmd.shape[1] - 1
     m = flags[F_MODES]
-    nu = 8 + 2 * m
+    nu = M0 + 2 * m
     nsub = flags[F_SUB]
     E = fin_loc.shape[0]
-    nmax = 2 * E + apex.shape[0]
+    nmax = 2 * E + hull.shape[0]
+    P = belly0.shape[0]
     servo = flags[F_SERVO] == 1
     memory = flags[F_MEMORY] == 1
     hetero = flags[F_HETERO] == 1
+    rigid = par[P_BODY] > 0.5
     nc = flags[F_NCELL] if memory else 1
     dt_ctrl = par[P_DT]
     sink = par[P_SINK]
     for h in prange(H):
         el = np.zeros((nmax, N_COL))
+        bel = np.zeros((P, N_BELLY))
+        for q_ in range(P):
+            for c in range(3):
+                bel[q_, c] = belly0[q_, c]
         work = np.zeros((7, nu + 20))
         scratch = (np.empty(15), np.empty((3, 3)), np.empty((3, 3)), np.empty(3), np.empty(3),
-                   np.empty((3, 2 + MAX_MODES)), np.empty(6))
+                   np.empty((3, 2 + MAX_MODES)), np.empty(6), np.empty((3, 3)), np.empty(3), np.empty(3))
+        Ratt = np.empty((3, 3))
         jf = np.empty((3, 3))
-        dF = np.empty((3, 6 + MAX_MODES))
+        dF = np.empty((3, DF_COLS))
         fv = np.empty(3)
+        bv = np.empty(3)
         parh = par.copy()
         J = np.empty((nu, nu))
         Jt = np.empty((nu, nu))
@@ -1115,7 +1503,7 @@ def march(cmd, flags, par, geo, fin_loc, fin_area, fin_size, fin_psi, fin_dpsi, 
         guess = np.zeros(nu)
         cold = np.zeros(nu)
         scale = np.ones(nu)
-        scale_last = np.ones(4)
+        scale_last = np.ones(NB)
         scale_r = np.ones(nu)
         lo = np.empty(nu)
         hi = np.empty(nu)
@@ -1128,6 +1516,7 @@ def march(cmd, flags, par, geo, fin_loc, fin_area, fin_size, fin_psi, fin_dpsi, 
         a0 = np.zeros(2 * MAX_MODES)
         Qj = np.zeros(4)
         pose_mid = np.zeros(3)
+        att = np.zeros(2)
         committed = np.zeros((nc, nc))
         pending = np.zeros((nc, nc))
         stirred_at = np.full((nc, nc), -(1 << 30), dtype=np.int64)
@@ -1138,6 +1527,7 @@ def march(cmd, flags, par, geo, fin_loc, fin_area, fin_size, fin_psi, fin_dpsi, 
         x, y, psi = 0.0, 0.0, 0.0
         ux_last, uy_last, up_last = 0.0, 0.0, 0.0
         uh_last = -sink
+        pose_out[h, 0, 2] = uh_last
         # a hand reset leaves the ground the previous strokes loosened: stir it along the first steps'
         # commanded path with the body at rest at its static sinkage
         if memory and flags[F_PRESTIR] > 0:
@@ -1177,15 +1567,25 @@ def march(cmd, flags, par, geo, fin_loc, fin_area, fin_size, fin_psi, fin_dpsi, 
                 pose_mid[0] = x + 0.5 * (math.cos(psi) * ux_last - math.sin(psi) * uy_last)
                 pose_mid[1] = y + 0.5 * (math.sin(psi) * ux_last + math.cos(psi) * uy_last)
                 pose_mid[2] = psi + 0.5 * up_last
-                ne, dmax, pull, top_max = assemble(h, qm, dq_pred, a, m, pose_mid, uh_last, parh, geo, fin_loc,
-                                                   fin_area, fin_size, fin_psi, fin_dpsi, apex, hetero, zeta_field,
-                                                   surf_field, memory, committed, stirred_at, k, el, scratch)
+                if rigid:  # the centre of mass and the pitch's cosine at the last attitude
+                    attitude(att[0], att[1], Ratt)
+                    for i in range(3):
+                        parh[P_COM_L + i] = (Ratt[i, 0] * par[P_COM] + Ratt[i, 1] * par[P_COM + 1]
+                                             + Ratt[i, 2] * par[P_COM + 2])
+                    parh[P_COS_PITCH] = math.cos(att[1])
+                    parh[P_SIN_PITCH] = math.sin(att[1])
+                    parh[P_UH_LAST] = uh_last
+                ne, dmax, pull, top_max = assemble(h, qm, dq_pred, a, m, pose_mid, att, uh_last, parh, geo, fin_loc,
+                                                   fin_area, fin_size, fin_psi, fin_dpsi, hull, belly0, bel, hetero,
+                                                   zeta_field, surf_field, memory, committed, stirred_at, k, el,
+                                                   scratch)
                 belly_k = par[P_BELLY_K]
-                if hetero:
+                if hetero and not rigid:
                     belly_k *= bilinear(zeta_field, h, par[P_FIELD_ORIGIN], par[P_FIELD_CELL], pose_mid[0],
                                         pose_mid[1])
                 parh[P_BELLY_K] = belly_k
-                unknowns(nu, dmax, pull, top_max, dq_pred, servo, belly_k, uh_last, parh, scale, scale_r, lo, hi, cold)
+                unknowns(nu, dmax, pull, top_max, dq_pred, servo, belly_k, uh_last, att, parh, scale, scale_r, lo, hi,
+                         cold)
                 if b == 0:
                     for j in range(nu):
                         guess[j] = cold[j]
@@ -1194,50 +1594,48 @@ def march(cmd, flags, par, geo, fin_loc, fin_area, fin_size, fin_psi, fin_dpsi, 
                     for j in range(3):
                         guess[j] = X[j] / scale_last[j]
                     guess[3] = uh_last / scale[3]  # the height as it was
-                    for j in range(4, nu):
-                        guess[j] = X[j] if (servo and j < 8) else cold[j]
+                    for j in range(4, NB):  # the attitude turning on as it did
+                        guess[j] = min(max(X[j] / scale[j], lo[j]), hi[j]) if rigid else 0.0
+                    for j in range(J0, nu):
+                        guess[j] = X[j] if (servo and j < M0) else cold[j]
                 for s2 in range(2):
                     for kk in range(m):
                         a0[s2 * m + kk] = a[s2 * MAX_MODES + kk]
-                nrm_b, its = solve_substep(guess, cold, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r,
+                nrm_b, its = solve_substep(guess, cold, scale, lo, hi, nu, m, el, ne, bel, cmd_err, a0, scale_r,
                                            parh, flags[F_ITERS], X, work, J, Jt, M, jf, dF)
                 norm_out[h, b] = nrm_b
                 iters_out[h, b] = its
                 for j in range(4):  # the joints' increments
-                    dq[j] = servo_increment(cmd_err[j], X[4 + j], dt, par[P_W0], par[P_MARGIN], par[P_BAND]) \
-                        if servo else X[4 + j]
-                # the fins' force on the body and the medium's generalised forces on the joints, at the solution
+                    dq[j] = servo_increment(cmd_err[j], X[J0 + j], dt, par[P_W0], par[P_MARGIN], par[P_BAND]) \
+                        if servo else X[J0 + j]
+                # the forces at the solution: the fins' on the body and on the joints, the hull's
                 ux, uy, up, uh = X[0], X[1], X[2], X[3]
-                fx, fy, fz = 0.0, 0.0, 0.0
                 for j in range(4):
                     Qj[j] = 0.0
+                for c in range(3):
+                    force_out[h, b, c] = 0.0
+                for c in range(5):
+                    hull_out[h, b, c] = 0.0
+                for s2 in range(2):
+                    for c in range(3):
+                        side_out[h, b, s2, c] = 0.0
                 nG = 2 + m
                 c0 = math.cos(psi + 0.5 * up)
                 s0 = math.sin(psi + 0.5 * up)
                 for i in range(ne):
                     side = int(el[i, C_SIDE])
-                    if side < 0:
-                        continue
-                    dx = ux - up * el[i, C_PM + 1]
-                    dy = uy + up * el[i, C_PM]
-                    dz = 0.0
-                    for c in range(nG):
-                        xc = dq[side] if c == 0 else (dq[2 + side] if c == 1 else X[8 + side * m + c - 2])
-                        dx += el[i, C_G + c] * xc
-                        dy += el[i, C_G + nG + c] * xc
-                        dz += el[i, C_G + 2 * nG + c] * xc
-                    dc = el[i, C_SURF] - (el[i, C_PM + 2] + 0.5 * (dz - el[i, C_DP + 2])) - uh
-                    depth = immersed_depth(dc, el[i, C_HZ], el[i, C_HZ + 1])[0]
-                    frac = immersed_fraction(dc, el[i, C_HZ], el[i, C_HZ + 1])[0] if el[i, C_KC] > 0.0 else 0.0
-                    kval = el[i, C_KA] * depth + el[i, C_KC] * frac
+                    dx, dy, dz, ox, oy, oz, kval, dc = solved_element(el, i, X, dq, m, parh, parh[P_EPS], fv, jf)
                     if kval <= 0.0:
                         continue
-                    element_force(dx, dy, dz, el[i, C_E2], el[i, C_E2 + 1], el[i, C_AB], el[i, C_AB + 1],
-                                  el[i, C_AB + 2], el[i, C_AB + 3], el[i, C_AB + 4], el[i, C_AB + 5], par[P_ALPHA1],
-                                  kval, parh[P_EPS], fv, jf, False)
-                    fx += fv[0]
-                    fy += fv[1]
-                    fz += fv[2]
+                    if side < 0:
+                        for c in range(3):
+                            hull_out[h, b, c] += fv[c]
+                        continue
+                    for c in range(3):
+                        force_out[h, b, c] += fv[c]
+                    side_out[h, b, side, 0] += fv[0]
+                    side_out[h, b, side, 1] += kval * math.sqrt(dx * dx + dy * dy + dz * dz)
+                    side_out[h, b, side, 2] += kval * math.sqrt(ox * ox + oy * oy + oz * oz)
                     Qj[side] += fv[0] * el[i, C_G] + fv[1] * el[i, C_G + nG] + fv[2] * el[i, C_G + 2 * nG]
                     Qj[2 + side] += fv[0] * el[i, C_G + 1] + fv[1] * el[i, C_G + nG + 1] + fv[2] * el[i, C_G + 2 * nG + 1]
                     if memory:  # the ground this element moved through is loosened down to its lowest point
@@ -1246,11 +1644,10 @@ def march(cmd, flags, par, geo, fin_loc, fin_area, fin_size, fin_psi, fin_dpsi, 
                         _mark(pending, x + c0 * px0 - s0 * py0, y + s0 * px0 + c0 * py0, x + c0 * px1 - s0 * py1,
                               y + s0 * px1 + c0 * py1, dc + el[i, C_HZ] + el[i, C_HZ + 1], par[P_ORIGIN],
                               par[P_CELL], nc)
-                force_out[h, b, 0] = fx
-                force_out[h, b, 1] = fy
-                force_out[h, b, 2] = fz
-                belly_out[h, b] = belly_k * smooth_positive(-uh, par[P_BELLY_W])[0] + \
-                    par[P_BELLY_C] * immersed_fraction(-uh, par[P_BELLY_W], 0.0)[0]
+                belly_at(X, bel, parh, bv)
+                belly_out[h, b] = bv[0]
+                hull_out[h, b, 3] = bv[1]
+                hull_out[h, b, 4] = bv[2]
                 for j in range(4):  # the torque each joint supplies: minus the medium's generalised force
                     speed_out[h, b, j] = dq[j] / dt
                     torque_out[h, b, j] = -Qj[j]
@@ -1258,21 +1655,26 @@ def march(cmd, flags, par, geo, fin_loc, fin_area, fin_size, fin_psi, fin_dpsi, 
                 x += c0 * ux - s0 * uy
                 y += s0 * ux + c0 * uy
                 psi += up
+                if rigid:
+                    att[0] += X[4]
+                    att[1] += X[5]
                 pose_out[h, b + 1, 0] = x
                 pose_out[h, b + 1, 1] = y
-                pose_out[h, b + 1, 2] = psi
-                height_out[h, b] = uh
+                pose_out[h, b + 1, 2] = uh
+                pose_out[h, b + 1, 3] = att[0]
+                pose_out[h, b + 1, 4] = att[1]
+                pose_out[h, b + 1, 5] = psi
                 for j in range(4):
                     q[j] += dq[j]
                     q_out[h, b + 1, j] = q[j]
                 for s2 in range(2):
                     tip = 0.0
                     for kk in range(m):
-                        a[s2 * MAX_MODES + kk] += X[8 + s2 * m + kk]
+                        a[s2 * MAX_MODES + kk] += X[M0 + s2 * m + kk]
                         tip += a[s2 * MAX_MODES + kk] * psi_tip[kk]
                     defl_out[h, b, s2] = tip
                 ux_last, uy_last, up_last, uh_last = ux, uy, up, uh
-                for j in range(4):
+                for j in range(NB):
                     scale_last[j] = scale[j]
                 b += 1
             if memory:  # what this control step stirred counts from the next one on

@@ -11,6 +11,8 @@ The fin is a laminate plate, `fin_layers` bottom to top (thickness, modulus alon
 ratio), clamped by its mount up to span coordinate `fin_clamp_mm`; no layers: a rigid fin. The joints
 are driven by `servo` (None: ideal joints that follow their commands); commands reach the servos every
 `step_s` seconds and change by at most `max_step_rad` per step (the robot's own rate limit).
+The body's weight acts at `com_mm` (body frame; empty: the belly's centroid) and its plate is
+`belly_thickness_mm` thick (0: as thick as the fin's laminate).
 """
 from __future__ import annotations
 
@@ -48,6 +50,8 @@ class Morphology:
     servo: ServoModel | None = None
     step_s: float = 0.1
     max_step_rad: float = float(np.radians(40.0))
+    com_mm: tuple[float, ...] = ()
+    belly_thickness_mm: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mass_kg <= 0:
@@ -59,6 +63,10 @@ class Morphology:
                 raise ValueError(f"morphology: neutral of {name} = {n:.3f} rad outside [{lo:.3f}, {hi:.3f}]")
         if len(self.fin_mm) < 3 or len(self.belly_mm) < 3:
             raise ValueError("morphology: the fin and belly outlines need at least 3 points")
+        if self.com_mm and (len(self.com_mm) != 3 or not all(np.isfinite(self.com_mm))):
+            raise ValueError(f"morphology: com_mm = {self.com_mm}: must be three finite numbers (mm)")
+        if not (np.isfinite(self.belly_thickness_mm) and self.belly_thickness_mm >= 0):
+            raise ValueError(f"morphology: belly_thickness_mm = {self.belly_thickness_mm} must be >= 0 (mm)")
         if not (self.step_s > 0 and self.max_step_rad > 0):
             raise ValueError(f"morphology: step_s = {self.step_s} and max_step_rad = {self.max_step_rad} must be > 0")
 
@@ -78,11 +86,13 @@ class Morphology:
     def scaled(self, s: float) -> "Morphology":
         """All lengths times s (mass unchanged): for the scaling-invariance check."""
         d = self.to_json()
+        if not d["belly_thickness_mm"]:  # as thick as the fin's laminate, whose layers do not scale
+            d["belly_thickness_mm"] = sum(layer[0] for layer in d["fin_layers"])
         for k in ("belly_mm", "fin_mm"):
             d[k] = (np.asarray(d[k]) * s).tolist()
-        for k in ("apex_hinge_x_mm", "apex_length_mm", "apex_width_mm", "fin_clamp_mm"):
+        for k in ("apex_hinge_x_mm", "apex_length_mm", "apex_width_mm", "fin_clamp_mm", "belly_thickness_mm"):
             d[k] = d[k] * s
-        for k in ("shoulder_mm", "fin_joint_mm"):
+        for k in ("shoulder_mm", "fin_joint_mm", "com_mm"):
             d[k] = (np.asarray(d[k]) * s).tolist()
         return Morphology.from_json(d)
 

@@ -37,6 +37,7 @@ def window_parameters(crawler: Crawler, dt: float) -> np.ndarray:
     par[K.P_EPS] = par[K.P_EPS] * dt / par[K.P_DT]
     par[K.P_DT] = dt
     par[K.P_WEIGHT] = par[K.P_BELLY_K] = par[K.P_BELLY_C] = par[K.P_TAU] = 0.0
+    par[K.P_BODY] = 0.0  # the body held level
     par[K.P_MARGIN_Z] = 1e30
     return par
 
@@ -57,16 +58,16 @@ def prescribed_stroke(crawler: Crawler, q: np.ndarray, durations: np.ndarray, he
     if q.ndim != 2 or q.shape[1] != 4 or len(durations) != len(q) - 1:
         raise ValueError(f"prescribed_stroke: q {q.shape} and durations {durations.shape} must be (S + 1, 4) and (S,)")
     m = crawler.fin.modes
-    nu = 8 + 2 * m
+    nu = K.M0 + 2 * m
     E = len(crawler.fin_pts)
     psi = np.ascontiguousarray(crawler.fin_psi if m else np.zeros((E, 1)))
     dpsi = np.ascontiguousarray(crawler.fin_dpsi if m else np.zeros((E, 1)))
     tip = crawler.fin.psi_tip if m else np.zeros(0)
     el = np.zeros((2 * E, K.N_COL))
     scratch = (np.empty(15), np.empty((3, 3)), np.empty((3, 3)), np.empty(3), np.empty(3),
-               np.empty((3, 2 + K.MAX_MODES)), np.empty(6))
-    work = (np.empty(3), np.empty((3, 3)), np.empty((3, 6 + K.MAX_MODES)), np.zeros(nu + 20))
-    no_apex, no_belly = np.zeros((0, 13)), np.zeros((0, 3))
+               np.empty((3, 2 + K.MAX_MODES)), np.empty(6), np.empty((3, 3)), np.empty(3), np.empty(3))
+    work = (np.empty(3), np.empty((3, 3)), np.empty((3, K.DF_COLS)), np.zeros(nu + 20))
+    no_hull, no_belly, no_rows = np.zeros((0, K.N_HULL)), np.zeros((0, 5)), np.zeros((0, K.N_BELLY))
     no_field, no_grid = np.zeros((1, 2, 2)), (np.zeros((1, 1)), np.zeros((1, 1), dtype=np.int64))
     ones = np.ones(nu)
     a = np.zeros(2 * K.MAX_MODES)
@@ -75,17 +76,18 @@ def prescribed_stroke(crawler: Crawler, q: np.ndarray, durations: np.ndarray, he
     r, J = np.zeros(nu), np.zeros((nu, nu))
 
     def balance(X, par, ne, a0):
-        K.residual(X, nu, m, el, ne, no_belly, X[4:8].copy(), a0, ones, par, 1.0, True, r, J, *work)
-        return r[8:], J[8:, 8:]
+        K.residual(X, nu, m, el, ne, no_rows, X[K.J0:K.M0].copy(), a0, ones, par, 1.0, True, r, J, *work)
+        return r[K.M0:], J[K.M0:, K.M0:]
 
     for k in range(S):
         dq = q[k + 1] - q[k]
         par = window_parameters(crawler, durations[k])
-        ne = K.assemble(0, q[k] + 0.5 * dq, dq, a, m, np.zeros(3), height_cm, par, crawler.geo,
+        ne = K.assemble(0, q[k] + 0.5 * dq, dq, a, m, np.zeros(3), np.zeros(2), height_cm, par, crawler.geo,
                         np.ascontiguousarray(crawler.fin_pts), crawler.fin_area, np.ascontiguousarray(crawler.fin_size),
-                        psi, dpsi, no_apex, False, no_field, no_field, False, *no_grid, 0, el, scratch)[0]
+                        psi, dpsi, no_hull, no_belly, no_rows, False, no_field, no_field, False, *no_grid, 0, el,
+                        scratch)[0]
         a0 = np.concatenate([a[:m], a[K.MAX_MODES:K.MAX_MODES + m]])
-        X = np.concatenate([[0.0, 0.0, 0.0, height_cm], dq, np.zeros(2 * m)])
+        X = np.concatenate([[0.0, 0.0, 0.0, height_cm, 0.0, 0.0], dq, np.zeros(2 * m)])
         res, jac = balance(X, par, ne, a0)
         for _ in range(NEWTON_ITERS if m else 0):
             if np.abs(res).max() <= NEWTON_TOL:
@@ -94,7 +96,7 @@ def prescribed_stroke(crawler: Crawler, q: np.ndarray, durations: np.ndarray, he
             t, base = 1.0, np.abs(res).max()
             while True:  # backtracking: the modal balance must improve
                 trial = X.copy()
-                trial[8:] += t * step
+                trial[K.M0:] += t * step
                 res, jac = balance(trial, par, ne, a0)
                 if np.abs(res).max() < base or t < 1e-6:
                     X = trial
@@ -103,7 +105,7 @@ def prescribed_stroke(crawler: Crawler, q: np.ndarray, durations: np.ndarray, he
         left[k] = np.abs(res).max() if m else 0.0
         force[k] = (r[0], r[1], r[3])  # the body's rows: the fins alone (no weight, belly or apex)
         for side in range(2):
-            a[side * K.MAX_MODES:side * K.MAX_MODES + m] += X[8 + side * m:8 + (side + 1) * m]
+            a[side * K.MAX_MODES:side * K.MAX_MODES + m] += X[K.M0 + side * m:K.M0 + (side + 1) * m]
             amps[k, side] = a[side * K.MAX_MODES:side * K.MAX_MODES + m]
             tips[k, side] = amps[k, side] @ tip if m else 0.0
     return PrescribedStroke(force, amps, tips, left)

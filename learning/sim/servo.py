@@ -27,12 +27,16 @@ class ServoModel:
     supply_v: float  # the robot's supply
     margin_rad: float  # controller dead band: no drive for |e| below it
     band_rad: float  # error beyond the dead band over which the drive ramps to full output
+    no_load_current_a: float = 0.0  # the motor's current at no load (its own friction), 0: not stated
 
     def __post_init__(self) -> None:
         for name in ("stall_torque_nm", "no_load_rad_s", "stall_current_a", "rated_v", "supply_v", "band_rad"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"servo {self.name}: {name} = {v!r} must be a finite number > 0")
+        if not (np.isfinite(self.no_load_current_a) and 0 <= self.no_load_current_a < self.stall_current_a):
+            raise ValueError(f"servo {self.name}: no_load_current_a = {self.no_load_current_a!r} must be in "
+                             f"[0, stall_current_a = {self.stall_current_a})")
         if not (np.isfinite(self.margin_rad) and 0 <= self.margin_rad < 1.0):
             raise ValueError(f"servo {self.name}: margin_rad = {self.margin_rad!r} must be in [0, 1) rad")
 
@@ -66,10 +70,13 @@ class ServoModel:
 
     def power(self, torque_nm: np.ndarray, speed: np.ndarray) -> np.ndarray:
         """Electrical power (W) drawn from the supply: V u I with the motor current I = I_stall tau / tau_stall
-        and the duty u = tau / tau_stall + omega / omega_0 (an ideal PWM bridge); braking returns nothing."""
+        and the duty u = tau / tau_stall + omega / omega_0 (an ideal PWM bridge; braking returns nothing),
+        plus the motor's own friction, V I_0 |omega| / omega_0 (the datasheet's no-load current at the
+        no-load speed)."""
         t = np.asarray(torque_nm, dtype=float) / self.stall_torque
-        u = t + np.asarray(speed, dtype=float) / self.no_load_speed
-        return self.supply_v * self.stall_current * np.maximum(u * t, 0.0)
+        w = np.asarray(speed, dtype=float) / self.no_load_speed
+        u = t + w
+        return self.supply_v * (self.stall_current * np.maximum(u * t, 0.0) + self.no_load_current_a * np.abs(w))
 
     def to_json(self) -> dict:
         return asdict(self)
