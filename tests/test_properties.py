@@ -4,6 +4,8 @@ angle without its boards colliding, and every feature a BUILD.md step relies on 
 files; every rejected design raises DesignError (never another exception)."""
 import os
 
+import pytest
+
 from hypothesis import HealthCheck, Phase, assume, given, settings
 from hypothesis import strategies as st
 
@@ -12,7 +14,9 @@ from chelonia.errors import DesignError
 from chelonia.model.validate import validate
 from chelonia.model.params import section_fields
 from chelonia.fabricate.build_doc import laminate_steps
+from chelonia.fabricate.prints import render_prints
 from chelonia.fabricate.render import _render_sheets
+from chelonia.model.morphology import design_mass, morphology_of
 from fins import mount
 from laminate.features import DUST_MM2
 from laminate.fold import fold_collision
@@ -190,3 +194,17 @@ def test_the_reported_defects_are_fixed():
 def test_a_fin_on_more_rivets_has_them_in_its_files_and_the_plate_has_room_for_them():
     """A fin whose load needs the most rivets (chelonia.model.load_check): its steps' holes are all cut."""
     assert_all_checks_pass(CrawlerDesign().with_fin("rectangle"), mount.MAX_RIVETS)
+
+
+@settings(max_examples=max(6, EXPLORE // 8), deadline=None, suppress_health_check=[HealthCheck.too_slow],
+          phases=(Phase.explicit, Phase.reuse, Phase.generate), derandomize=not EXPLORE)
+@given(near_default)
+def test_the_simulator_weighs_what_design_json_reports_and_what_is_cut(assign):
+    d = accepted_or_design_error(assign)
+    assume(d is not None)
+    mass = design_mass(d)  # design.json's "mass"
+    assert morphology_of(d).mass_kg * 1000.0 == pytest.approx(mass["total_g"], abs=1e-6)
+    body, fins = _render_sheets(d, len(mount.RIVETS), write=False)
+    cut = sum(p.laminate.mass_g() for r in body + fins for p in r.sheet.parts)
+    assert cut == pytest.approx(mass["laminate_g"], abs=0.006)
+    assert render_prints(d).horns.mass_g == pytest.approx(mass["horns_g"], abs=0.006)

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from chelonia.model.spec import CrawlerDesign
-from chelonia.errors import DesignError
+from chelonia.model.morphology import horn_error
 from chelonia.model.plan import horn_spec_of
 from hardware.horns import HornError, HornSet, build_horns, mesh_of, stl_bytes
 from hardware.printing import BED_MM, SETTINGS_TEXT, plate, print_minutes
@@ -57,5 +57,5 @@ def render_prints(d: CrawlerDesign) -> Prints:
         meshes = [mesh_of(h.solid) for h in horns.horns]
         plated = plate(meshes)
     except (HornError, ValueError) as e:
-        raise DesignError(f"servo.{e}" if str(e).startswith("horn_plate_mm") else f"servo: {e}") from None
+        raise horn_error(e) from None
     return Prints(horns, stl_bytes(plated), float(plated.volume))

@@ -21,7 +21,7 @@ from chelonia.errors import CheckError
 from chelonia.store.folders import replace_folder
 from chelonia.fabricate.fold_files import fold_files
 from chelonia.model.load_check import check_loads
-from chelonia.model.morphology import mass_budget, morphology_of
+from chelonia.model.morphology import design_mass, morphology_of
 from chelonia.model.plan import servo_of
 from chelonia.fabricate.prints import PLATE_FILE, render_prints
 from fins import mount
@@ -81,14 +81,6 @@ def outline_dxf(parts: list[Part], kerf_mm: float) -> bytes:
     return dxf_bytes(outline_paths(shapes, circles, kerf_mm))
 
 
-def mass_estimate(
-    d: CrawlerDesign, body: list[SheetRender], fins: list[SheetRender], horns_g: float
-) -> dict[str, float]:
-    """The mass budget from the rendered parts and the horns' solid volume."""
-    laminate = sum(p.laminate.mass_g() for r in body + fins for p in r.sheet.parts)
-    return {k: round(v, 2) for k, v in mass_budget(d, laminate, horns_g).items()}
-
-
 def _checks(render: SheetRender) -> list[dict[str, Any]]:
     return [
         {"name": c.name, "ok": c.ok, "detail": c.detail, "where": [list(w) for w in c.where]} for c in render.checks
@@ -137,7 +129,7 @@ def render_files(
     files[PLATE_FILE] = prints.plate_stl
     files[TEMPLATE_FILE] = servo_template_svg(servo_of(d)).encode("utf-8")
     files.update(fold_files(d, horns, morphology))
-    mass = mass_estimate(d, body, fins, horns.mass_g)
+    mass = design_mass(d)
     files["BUILD.md"] = build_md(d, body, fins, prints, loads, mass, body_unchanged_from).encode("utf-8")
     summary = {
         "checks": {

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 
@@ -9,8 +10,9 @@ from chelonia.model import plan as planview
 from chelonia.model.body import body_parts, fin_mount_outline
 from chelonia.model.spec import CrawlerDesign
 from chelonia.errors import DesignError
-from hardware.horns import PLA_G_CM3, flange_outline
-from hardware.links import link_pattern
+from fins import mount
+from fins.sheet import fin_pair_parts
+from hardware.horns import HornError, HornSpec, build_horns
 from learning.sim.morphology import DEFAULT_FILE, Morphology
 from learning.sim.servo import ServoModel
 
@@ -32,14 +34,65 @@ def mass_budget(d: CrawlerDesign, laminate_g: float, horns_g: float) -> dict[str
     }
 
 
-def mass_kg(d: CrawlerDesign) -> float:
-    """Without rendering: laminate parts and fins, four horns by their flange area, servos, payload."""
+def horn_error(e: Exception) -> DesignError:
+    """A horn the design's servo settings cannot build, as the design's error."""
+    return DesignError(f"servo.{e}" if str(e).startswith("horn_plate_mm") else f"servo: {e}")
+
+
+@functools.lru_cache(maxsize=32)
+def horns_mass_g(spec: HornSpec) -> float:
+    """The four printed horns' solid mass (g), as `render_prints` builds them."""
+    try:
+        return build_horns(spec).mass_g
+    except (HornError, ValueError) as e:
+        raise horn_error(e) from None
+
+
+def design_mass(d: CrawlerDesign) -> dict[str, float]:
+    """The mass budget (g) of a design, the one number design.json reports and the simulator weighs:
+    the body sheet's parts and the fin pair as cut (each fin on the mount's standard rivets; a fin the
+    load check gives more rivets is lighter by their holes, under 0.05 g), the horns' solid volume,
+    four servos and the payload."""
     stack = d.stack_model()
-    laminate = sum(p.laminate.mass_g() for p in body_parts(d))
-    laminate += 2 * d.fin_outline().area_mm2 * sum(m.areal_mass_g_mm2 for m in stack.layers)
-    spec = planview.horn_spec_of(d)
-    horn = flange_outline(spec, link_pattern(spec.servo)).area * spec.plate_mm / 1000.0 * PLA_G_CM3
-    return mass_budget(d, laminate, 4 * horn)["total_g"] / 1000.0
+    parts = body_parts(d) + fin_pair_parts(d.fin_outline(), stack, "", len(mount.RIVETS))
+    laminate = sum(p.laminate.mass_g() for p in parts)
+    budget = mass_budget(d, laminate, horns_mass_g(planview.horn_spec_of(d)))
+    return {k: round(v, 2) for k, v in budget.items()}
+
+
+def mass_kg(d: CrawlerDesign) -> float:
+    return design_mass(d)["total_g"] / 1000.0
+
+
+def centre_of_mass_mm(d: CrawlerDesign) -> tuple[float, float, float]:
+    """The robot's centre of mass (mm, body frame) at its neutral pose, from the mass budget: the body
+    plate at its centroid and its apex flap folded up, each base servo and horn over its footprint, each
+    arm halfway to its fin joint, the fin servo, horn, mount plate and fin at the fin joint, the
+    payload on the bay. Masses from `design_mass`' parts; heights from the plan (`plan.heights`)."""
+    p, h = planview.plan(d), planview.heights(d)
+    servo = planview.servo_of(d)
+    parts = {q.name: q.laminate.mass_g() for q in body_parts(d)}
+    fin_g = design_mass(d)["laminate_g"] - sum(parts.values())
+    horn_g = horns_mass_g(planview.horn_spec_of(d)) / 4.0
+    plate_share = p.plate.area / (p.plate.area + p.flap.area)
+    th = math.radians(d.body.apex_upturn_deg)
+    reach = p.flap.centroid.x - p.hinge_x
+    sx, sy = p.shoulder
+    fx, fy, fz = sx + h.fin_axis_forward_mm, sy + d.arm.length_mm, h.fin_axis_z_mm
+    pieces = [
+        (parts["body"] * plate_share, (p.plate.centroid.x, 0.0, h.laminate_mm / 2.0)),
+        (parts["body"] * (1 - plate_share), (p.hinge_x + reach * math.cos(th), 0.0, reach * math.sin(th))),
+        (d.payload.controller_mass_g + d.payload.battery_mass_g, (p.bay.centroid.x, 0.0, h.laminate_mm)),
+    ]
+    for side in (1.0, -1.0):
+        c = p.servo_left.centroid
+        pieces += [
+            (servo.mass_g + horn_g, (c.x, side * c.y, h.laminate_mm + servo.case_mm[2] / 2.0)),
+            (parts["arm-left"], (sx + h.fin_axis_forward_mm / 2.0, side * (sy + d.arm.length_mm / 2.0), h.arm_z_mm)),
+            (servo.mass_g + horn_g + parts["fin-mount-left"] + fin_g / 2.0, (fx, side * fy, fz)),
+        ]
+    total = sum(m for m, _ in pieces)
+    return tuple(round(sum(m * r[i] for m, r in pieces) / total, 6) for i in range(3))
 
 
 def servo_model(d: CrawlerDesign) -> ServoModel:
@@ -61,6 +114,7 @@ def servo_model(d: CrawlerDesign) -> ServoModel:
         d.servo.supply_v or drive.supply_v[1],
         drive.margin_units * unit,
         drive.band_units * unit,
+        drive.no_load_current_a,
     )
 
 
@@ -121,6 +175,8 @@ def morphology_of(d: CrawlerDesign) -> Morphology:
         servo=servo_model(d),
         step_s=STEP_S,
         max_step_rad=math.radians(MAX_STEP_DEG),
+        com_mm=centre_of_mass_mm(d),
+        belly_thickness_mm=h.laminate_mm,
     )
 
 
