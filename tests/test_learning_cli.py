@@ -183,3 +183,19 @@ def test_a_played_policy_is_an_evaluation_of_the_runs_own_model_that_compare_sho
     (row,) = [g for g in report["groups"] if run in g["runs"]]
     assert row["sim_version"] == SIM_VERSION
     assert row["transfer_sim:desert_n"] == 1 and row["transfer_sim:desert"] == pytest.approx(played["rewards"][0], abs=1e-3)
+
+
+def test_eval_shows_the_time_the_servos_work_above_their_continuous_duty(learned, tmp_path, monkeypatch):
+    home, _, run = learned
+    shutil.copytree(home, tmp_path / "home")
+
+    def loaded(env, q, rng, record):
+        for h in range(len(q)):
+            record(h, 1.0, True, {"overload_share": 0.25 if h == 1 else 0.0})
+
+    monkeypatch.setattr(evaluations, "rollout_each", loaded)
+    code, out, err = run_here("eval", run, "--env", "sim:desert", home=tmp_path / "home")
+    assert code == 0, err
+    assert "time above 1/5 stall" in out
+    rows = [line for line in out.splitlines() if "25 %" in line]
+    assert len(rows) == 1 and rows[0].split("│")[1].strip() == "1"

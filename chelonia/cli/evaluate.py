@@ -60,14 +60,17 @@ def eval_cmd(
         print_json(res)
         return
     console.print(f"evaluation {res['eval']}", highlight=False, soft_wrap=True)
-    t = Table("iteration", "learned (cm)", f"{env} (cm)")
+    loaded = any(row.get("overload_share") is not None for row in res["iterations"])
+    t = Table("iteration", "learned (cm)", f"{env} (cm)", *(["time above 1/5 stall"] if loaded else []))
     for row in res["iterations"]:
         vals = [v for v in row["rewards"] if v is not None]
         lab = row["lab_reward"]
+        share = row.get("overload_share")
         t.add_row(
             str(row["k"]),
             f"{lab:.2f}" if lab is not None else "-",
             f"{sum(vals) / len(vals):.2f}" if vals else "invalid",
+            *([f"{100 * share:.0f} %" if share is not None else "-"] if loaded else []),
         )
     console.print(t)
     for row in res["iterations"]:

@@ -56,7 +56,7 @@ def record(
     stamp = hashlib.sha256(f"{run['id']}{env_name}{kind}{time.time_ns()}".encode()).hexdigest()[:6]
     eval_id = f"{run['id']}@{env_name.split(':')[-1]}{'-' + kind if kind else ''}-{stamp}"
     ledger.add_evaluation(
-        eval_id, run["id"], env_name, repeats, options=env_options, sim_version=model_version(env_name)
+        eval_id, run["id"], env_name, repeats, options=env_options, sim_version=model_version(env_name, env_options)
     )
     if env_name == "hardware":
         ledger.set_durable(True)  # a committed robot trial survives a power cut
@@ -64,6 +64,7 @@ def record(
     rng = np.random.default_rng(seed)
     per_k: dict[int, list[float | None]] = {k: [] for k in ks}
     reasons: dict[int, list[str]] = {k: [] for k in ks}  # why each invalid trial is not a measurement
+    overload: dict[int, list[float]] = {k: [] for k in ks}  # time above the servos' continuous-duty torque
     status = "interrupted"
     try:
         for r in range(repeats):
@@ -73,6 +74,8 @@ def record(
                 reason = None if valid else str(info.get("reason", "invalid trial"))
                 ledger.add_eval_result(eval_id, k, r, reward, valid, reason, plain_info({**info, **(extra or {})}))
                 per_k[k].append(reward)
+                if "overload_share" in info:
+                    overload[k].append(float(info["overload_share"]))
                 if reason is not None:
                     reasons[k].append(reason)
 
@@ -82,7 +85,11 @@ def record(
         ledger.finish_evaluation(eval_id, status)
         if built:
             protocol.close(env)
-    return {"eval": eval_id, "rewards": per_k, "invalid_reasons": reasons}
+    return {"eval": eval_id, "rewards": per_k, "invalid_reasons": reasons, "overload": overload}
+
+
+def mean_or_none(values: list[float]) -> float | None:
+    return sum(values) / len(values) if values else None
 
 
 def evaluate(
@@ -125,6 +132,7 @@ def evaluate(
                 "lab_reward": it["mean_reward"],
                 "rewards": res["rewards"][it["k"]],
                 "invalid_reasons": res["invalid_reasons"][it["k"]],
+                "overload_share": mean_or_none(res["overload"][it["k"]]),
             }
             for it in its
         ],

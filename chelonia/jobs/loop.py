@@ -30,7 +30,7 @@ from learning import protocol
 from learning.algos import ALGORITHMS, full_config
 from chelonia.jobs.envs import ENVIRONMENTS, make
 from chelonia.model.morphology import morphology_of
-from learning.sim.crawler import SIM_VERSION
+from learning.sim.crawler import SIM_VERSION, VERSIONS, SimConfig
 from learning.runner import IterationRecord, MemoryLog, RolloutRecord, Runner, RunSpec, policy_for
 
 LIMITS = {
@@ -189,15 +189,17 @@ def validate_runs(
     return row.tag, cfg
 
 
-def model_version(env: str) -> str | None:
-    """The simulator model an environment runs (None for the robot)."""
-    return SIM_VERSION if env.startswith("sim:") else None
+def model_version(env: str, options: dict[str, Any] | None = None) -> str | None:
+    """The simulator model an environment runs with its options (None for the robot): the body's."""
+    if not env.startswith("sim:"):
+        return None
+    return VERSIONS.get(str((options or {}).get("body", SimConfig.body)), SIM_VERSION)
 
 
 def check_same_model(row: dict[str, Any], doing: str) -> None:
     """UserError when a simulated run was recorded with another simulator model than this one runs:
     its rewards and new ones would mix two physics."""
-    have, now = recorded_version(row), model_version(row["env"])
+    have, now = recorded_version(row), model_version(row["env"], row.get("options"))
     if have != now:
         raise UserError(
             f"run {row['id']} was learned with simulator model {have}; this chelonia simulates model "
@@ -242,7 +244,16 @@ def create_runs(
     for s in range(seed, seed + sessions):
         rid = run_id_for(tag, env, algo, s)
         ledger.add_run(
-            rid, tag, env, algo, cfg, s, iterations, rollouts, options=env_options, sim_version=model_version(env)
+            rid,
+            tag,
+            env,
+            algo,
+            cfg,
+            s,
+            iterations,
+            rollouts,
+            options=env_options,
+            sim_version=model_version(env, env_options),
         )
         ids.append(rid)
     return ids
