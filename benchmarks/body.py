@@ -49,8 +49,9 @@ def morphology(fin: str, lift_mm: float = 0.0):
     import dataclasses
 
     from chelonia.design import CrawlerDesign
+    from chelonia.model.morphology import morphology_of
 
-    m = CrawlerDesign().with_fin(fin).morphology()
+    m = morphology_of(CrawlerDesign().with_fin(fin))
     x, y, z = m.fin_joint_mm
     return dataclasses.replace(m, fin_joint_mm=(x, y, z + lift_mm))
 

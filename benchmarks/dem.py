@@ -28,6 +28,7 @@ from shapely.affinity import scale as scaled
 from benchmarks import dem_compliant
 from benchmarks.common import markers, save, table, with_section, write_atomic
 from chelonia.design import CrawlerDesign
+from chelonia.model.morphology import morphology_of
 from learning.dem import DemError
 from learning.dem.bed import solid_fraction, surface_map
 from learning.dem.deck import Box
@@ -169,7 +170,7 @@ def _bed_row(name: str, use: str, bed) -> dict:
 def limb_and_fins():
     """The default design's left limb (m) and the four fins' outlines (fin frame, m)."""
     design = CrawlerDesign()
-    m = design.morphology()
+    m = morphology_of(design)
     fins = {letter: design.with_fin(name).fin_outline() for letter, name in FINS.items()}
     return Limb.of(m), fins, m.mass_kg
 

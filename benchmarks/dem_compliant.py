@@ -12,6 +12,7 @@ import numpy as np
 from shapely.affinity import scale as scaled
 
 from chelonia.design import CrawlerDesign
+from chelonia.model.morphology import morphology_of
 from learning.dem.compliant import CompliantStroke, Coupling, FinBending, compliant_stroke
 from learning.dem.simulation import drive
 from learning.dem.strokes import Limb, StrokeSpec, joint_angles, place_stroke
@@ -59,11 +60,11 @@ def experiment(ws, cfg: CompliantConfig, bed_of, single: dict) -> dict:
     """Tables and traces of experiment 4. bed_of(medium, diameter_mm) gives the medium's stroke bed;
     single: medium -> (impulse, lift) of the same rigid stroke in one drive where experiment 2 ran it."""
     design = CrawlerDesign()
-    m0 = design.morphology()
+    m0 = morphology_of(design)
     limb = Limb.of(m0)
     outline = scaled(design.fin_outline().polygon, MM, MM, origin=(0, 0))
     spec = cfg.stroke
-    layers = {label: design.with_updates(u).morphology().fin_layers for label, u in STACKS.items()}
+    layers = {label: morphology_of(design.with_updates(u)).fin_layers for label, u in STACKS.items()}
     bending_rows, impulse_rows, scatter_rows, traces = [], [], [], {}
     for name, diameter in cfg.media.items():
         bed = bed_of(name, diameter)

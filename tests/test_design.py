@@ -120,10 +120,14 @@ def test_collision_message_gives_the_shortest_working_arm():
 
 
 def test_every_servo_profile_gives_a_design():
-    for profile, arm in (("xl320", 60), ("ax12a", 110), ("sg90", 60)):
-        d = CrawlerDesign().with_updates({"servo.profile": profile, "arm.length_mm": str(arm)})
-        m = morphology_of(d)
+    for profile, arm, plate in (("xl320", 60, 3), ("ax12a", 110, 3), ("sg90", 60, 4.3)):
+        d = CrawlerDesign().with_updates(
+            {"servo.profile": profile, "arm.length_mm": str(arm), "servo.horn_plate_mm": str(plate)}
+        )
+        m = morphology_of(d)  # weighed with its horns as printed, so the sg90's needs its thicker plate
         assert m.mass_kg > 0
+    with pytest.raises(DesignError, match=r"^servo\.horn_plate_mm = 3: must be >= 4\.30 mm for the sg90"):
+        morphology_of(CrawlerDesign().with_updates({"servo.profile": "sg90", "arm.length_mm": "60"}))
 
 
 @pytest.mark.parametrize("rigid,flexible", [("1.68", "0.05"), ("1.6751", "0.05"), ("1.66", "0.1"), ("2.0", "0.0371")])

@@ -1,6 +1,6 @@
 """The quasi-static crawler: joint commands in, body motion out, batched over rollouts.
 
-Model (granular-rft.md, "a fast quasi-static crawler model", extended to the robot as built):
+Model (quasi-static RFT after Li, Zhang & Goldman, Science 2013; docs/references.md), extended to the robot as built:
 - Commands: the joint targets are clipped to the limits and rate-limited exactly as the robot does
   (`learning.protocol.command_path`); each is held for one control step of `morphology.step_s`.
 - Servos: within a control step, each joint turns as far as its servo's torque (on the torque-speed

@@ -149,7 +149,7 @@ class Medium:
         return dataclasses.replace(self, **overrides)
 
 
-# water content by weight on two field days in the desert (granular-rft.md)
+# water content by weight on two field days in the desert (Luck et al., RSS 2017)
 DESERT_DAYS = {"day1": 0.87, "day2": 1.59}
 
 MEDIA = {
@@ -157,7 +157,7 @@ MEDIA = {
     # grain density and friction enter nothing but the cohesion of a moist bed, which a dry bed lacks;
     # kappa 0: a fin retracing its stroke in the DEM bed met 0.98 of the impulse, inside the 5.5 % scatter
     # between pours (docs/simulator-validity.md), so no memory is resolved for poppy; bulk density 0.54 g/ml
-    # (granular-rft.md media table), grains 0.93 g/cm^3 = 0.54 / loose packing 0.58 (Li et al. 2009), as the DEM's
+    # (Luck et al., RSS 2017), grains 0.93 g/cm^3 = 0.54 / loose packing 0.58 (Li et al. 2009), as the DEM's
     "poppy": Medium("poppy", "poppy", grain_mm=1.0, grain_density=0.93, bulk_density=0.54, friction=0.45,
                     belly_mu=0.3, packing=0.0, reset="smoothed"),
     # fine-to-medium quartz sand (Wentworth 1922 class boundary 0.25 mm; quartz 2.65 g/cm^3), the field's
