@@ -4,6 +4,7 @@
     python benchmarks/run.py --quick    # fewer seeds and repeats
     python benchmarks/run.py sim loop   # some of them
     python benchmarks/run.py dem        # the DEM reference (LIGGGHTS; hours, so only when named)
+    python benchmarks/run.py dem-crawler [--quick]   # the whole robot free in the DEM (quick < 15 min; full: hours)
     python benchmarks/run.py codesign   # a 40-candidate co-design study (minutes; only when named)
 
 Numbers are from one run on one machine: compare the ratios within a run, not absolute times."""
@@ -19,9 +20,10 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from benchmarks import codesign, common, dem, fabrication, learning, loop, sim  # noqa: E402
+from benchmarks import codesign, common, dem, dem_crawler, fabrication, learning, loop, sim  # noqa: E402
 
-SUITES = {"fabrication": fabrication, "learning": learning, "sim": sim, "loop": loop, "dem": dem, "codesign": codesign}
+SUITES = {"fabrication": fabrication, "learning": learning, "sim": sim, "loop": loop, "dem": dem, "codesign": codesign,
+          "dem-crawler": dem_crawler}
 DEFAULT = ["fabrication", "learning", "sim", "loop"]
 HEAD = (f"# chelonia benchmarks\n\nMachine: {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}. Each section is one suite's latest run (`python benchmarks/run.py NAME`); "
@@ -40,6 +42,9 @@ def main(argv: list[str]) -> None:
         print(f"running {name} ...", file=sys.stderr, flush=True)
         started = time.perf_counter()
         res = SUITES[name].run(quick=quick)
+        if name == "dem-crawler":  # the whole robot in the DEM: its own sections, images and keys
+            print(dem_crawler.publish(res))
+            continue
         if name == "dem":  # it writes its section, images and key itself
             section = res.pop("markdown")
             dem.publish(section, res.pop("images"), res, md_path, json_path)
