@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.common import OUT, table, write_atomic
+from benchmarks.dem import publish as write
 from chelonia.design import CrawlerDesign
 from learning.dem import DemError
 from learning.dem.body_mesh import BodyMesh, body_mesh
@@ -32,6 +33,7 @@ from learning.dem.deck import Box
 from learning.dem.grains import MEDIA, CoarseGraining
 from learning.dem.pose import Pose, rotvec
 from learning.dem.simulation import Workspace, pour
+from learning.envs import make
 from learning.protocol import command_path
 from learning.runner import MemoryLog, Runner, RunSpec, policy_of
 from learning.sim.crawler import Crawler, SimConfig
@@ -53,19 +55,20 @@ class Config:
     cycles: int
     setup: CrawlSetup
     pours: dict  # fin letter -> pour seeds (the first is every other experiment's bed)
-    margin: float  # m of bed beyond the reach of body and fins, and below the deepest fin
+    margin: float  # m of bed beyond the reach of body and fins, and below the deepest fin (two grains or more: grains
+    # crushed between a fin and the floor would jam)
     workers: int = 2
 
 
-# quick: a smoke run of every experiment. 16 mm grains (one to three across the fins' depth), 1 m/s (rho v^2 ~
+# quick: a smoke run of every experiment. 18 mm grains (one to three across the fins' depth), 1 m/s (rho v^2 ~
 # 540 Pa, a tenth of the stress at the fins' 2-5 cm depth) and one run per stretch: its residual corrects the next
 # stretch's first guess (the explicit staggered scheme), so the fixed point is approached along the path
-QUICK = Config(("poppy",), {"poppy": 16.0}, 1, CrawlSetup(speed=1.0, iterations=1, settle_iterations=5, samples=6,
-                                                          tol=0.2), {"A": (1,)}, 0.012)
-# full: 12 mm grains (the stroke experiment's 5 mm would take ~30x longer), 0.4 m/s (rho v^2 ~ 90 Pa, < 2 % of
+QUICK = Config(("poppy",), {"poppy": 18.0}, 1, CrawlSetup(speed=1.0, iterations=1, settle_iterations=8, samples=6,
+                                                          tol=0.2), {"A": (1,)}, 0.036)
+# full: 14 mm grains (the stroke experiment's 5 mm would take ~60x longer), 0.4 m/s (rho v^2 ~ 90 Pa, < 2 % of
 # the stress at 2 cm), up to three runs per stretch, two cycles, two pours of fin A's bed
-FULL = Config(("poppy", "desert"), {"poppy": 12.0, "desert": 12.0}, 2, CrawlSetup(speed=0.4, iterations=3),
-              {"A": (1, 2)}, 0.02)
+FULL = Config(("poppy", "desert"), {"poppy": 14.0, "desert": 14.0}, 2,
+              CrawlSetup(speed=0.4, iterations=3, settle_iterations=10), {"A": (1, 2)}, 0.03)
 
 
 def design_of(letter: str, matched: bool) -> Morphology:
@@ -92,8 +95,6 @@ def hand_gait(m: Morphology, T: int = 20) -> np.ndarray:
 def learned_gait(m: Morphology, seed: int = 0) -> np.ndarray:
     """The mean gait (1, T, 4) of one GrouPS session on sim:poppy with the demo's budget (10 iterations x
     20 rollouts)."""
-    from learning.envs import make
-
     env = make("sim:poppy", m)
     runner = Runner(RunSpec("groups", {}, 10, 20, seed), env, MemoryLog())
     last = runner.run()[-1]
@@ -221,8 +222,14 @@ def run_one(cfg_name: str, e: dict, q: list, bed) -> dict:
     body = body_mesh(m, 2.5 * d * 1e-3, 0.8 * d * 1e-3)
     cmd = commands(m, np.asarray(q), cfg.cycles)
     box = bed.box
-    with Workspace() as ws:
-        run = crawl(ws, bed, body, cmd, cfg.setup, name="crawl")
+    try:
+        with Workspace() as ws:
+            run = crawl(ws, bed, body, cmd, cfg.setup, name="crawl", on_stretch=lambda s: print(
+                f"dem-crawler: {key(e)} {s.phase} {s.step}: {s.iterations} run(s), residual "
+                f"{np.abs(s.residual).max():.2f}, x {100 * s.pose1[0]:.2f} cm", file=sys.stderr, flush=True))
+    except DemError as err:  # recorded with its reason, never as a distance
+        return {**e, "failed": str(err), "q": cmd.tolist(), "box": {k: float(v) for k, v in asdict(box).items()},
+                "grains": bed.state.count, "d_mm": d, "wall_s": time.perf_counter() - t0}
     gait = run.gait
     poses = [_pose(gait[0].pose0)] + [_pose(s.pose1) for s in gait[cfg.setup.per_step - 1::cfg.setup.per_step]]
     meas = outcomes(body, cmd, poses, bed.state.surface, cfg.cycles)
@@ -300,15 +307,19 @@ def run(quick: bool = False, workers: int | None = None) -> dict:
                 done = json.loads(path.read_text()) if path.exists() else {}
                 done[key(e)] = res
                 write_atomic(path, json.dumps(done, default=float) + "\n")
-                print(f"dem-crawler: {key(e)} {res['dx per cycle cm']:.2f} cm/cycle, hold {res['hold share']:.2f}, "
-                      f"{res['wall_s']:.0f} s", file=sys.stderr, flush=True)
+                print(f"dem-crawler: {key(e)} " + (f"failed: {res['failed']}" if "failed" in res else
+                      f"{res['dx per cycle cm']:.2f} cm/cycle, hold {res['hold share']:.2f}") + f", {res['wall_s']:.0f} s",
+                      file=sys.stderr, flush=True)
     except DemError as err:
         print(f"dem-crawler: {err}", file=sys.stderr)
         raise SystemExit(2) from None
     return report(mode, time.perf_counter() - t0)
 
 
-SIM_COLUMNS = {"simulator": {}}  # column -> SimConfig options; the six-degree-of-freedom body adds {"body": "rigid6"}
+# column -> SimConfig options. "simulator": the joints follow their commands, as the DEM's do (the same paths);
+# "sim+servo": the simulator as it learns (servos that lag under load). The six-degree-of-freedom body is one
+# more entry, e.g. "sim rigid6": {"servo": False, "body": "rigid6"}
+SIM_COLUMNS = {"simulator": {"servo": False}, "sim+servo": {}}
 
 
 def rows(mode: str, columns: dict | None = None) -> list[dict]:
@@ -317,6 +328,11 @@ def rows(mode: str, columns: dict | None = None) -> list[dict]:
     done = json.loads(path.read_text()) if path.exists() else {}
     out = []
     for k, r in done.items():
+        if "failed" in r:
+            nan = float("nan")
+            r = {**r, "dx per cycle cm": nan, "hold share": nan, "pitch range deg": nan, "roll range deg": nan,
+                 "hull drag N": nan, "fin lift N": nan, "hull lift N": nan, "sinkage mm": nan, "unbalanced": None,
+                 "runs": None}
         row = {"medium": r["medium"], "fin": r["fin"], "depth": r["depth"], "gait": r["gait"], "pour": r["pour"],
                "dx/cycle DEM cm": r["dx per cycle cm"], "hold DEM": r["hold share"], "pitch DEM deg": r["pitch range deg"],
                "roll DEM deg": r["roll range deg"], "hull drag DEM N": r["hull drag N"], "fin lift DEM N": r["fin lift N"],
@@ -326,7 +342,8 @@ def rows(mode: str, columns: dict | None = None) -> list[dict]:
             row[f"dx/cycle {name} cm"] = s["dx per cycle cm"]
             row[f"hold {name}"] = s["hold share"]
             row[f"pitch {name} deg"] = s["pitch range deg"]
-        row.update({"unbalanced": r["unbalanced"], "runs": r["runs"], "wall_s": r["wall_s"]})
+        row.update({"unbalanced": r["unbalanced"], "runs": r["runs"], "wall_s": r["wall_s"],
+                    "failed": r.get("failed", "")})
         out.append(row)
     return out
 
@@ -339,6 +356,7 @@ def summary(table_rows: list[dict], columns: dict | None = None) -> list[dict]:
         groups.setdefault((r["medium"], r["gait"], r["depth"], r["fin"]), []).append(r)
     out = []
     for (med, gait, depth, fin), rs in sorted(groups.items()):
+        rs = [r for r in rs if not r["failed"]] or rs
         dx = np.array([r["dx/cycle DEM cm"] for r in rs])
         row = {"medium": med, "gait": gait, "depth": depth, "fin": f"{fin} ({FINS[fin]})", "pours": len(rs),
                "dx/cycle DEM cm": float(dx.mean()), "scatter cm": float(np.ptp(dx) / 2) if len(rs) > 1 else None,
@@ -357,7 +375,11 @@ def ranking(summary_rows: list[dict], column: str) -> dict:
     out = {}
     for r in summary_rows:
         out.setdefault((r["medium"], r["gait"], r["depth"]), []).append((r[column], r["fin"].split()[0]))
-    return {k: " > ".join(f for _, f in sorted(v, reverse=True)) for k, v in out.items()}
+    def order(v):
+        ok = sorted(((x, f) for x, f in v if np.isfinite(x)), reverse=True)
+        return " > ".join(f for _, f in ok) + "".join(f" ({f} failed)" for x, f in v if not np.isfinite(x))
+
+    return {k: order(v) for k, v in out.items()}
 
 
 def figure(mode: str):
@@ -369,12 +391,12 @@ def figure(mode: str):
 
     done = json.loads(results_file(mode).read_text())
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
-    first = next(iter(done.values()))
+    first = next(r for r in done.values() if "failed" not in r)
     b = first["box"]
     axes[0].add_patch(plt.Rectangle((100 * b["x0"], 100 * b["y0"]), 100 * (b["x1"] - b["x0"]), 100 * (b["y1"] - b["y0"]),
                                     color="tan", alpha=0.35, label=f"bed ({first['grains']} grains of {first['d_mm']:g} mm)"))
     for i, (k, r) in enumerate(done.items()):
-        if r["pour"] != 1 or r["medium"] != "poppy":
+        if r["pour"] != 1 or r["medium"] != "poppy" or "failed" in r:
             continue
         p = np.array([r["start"]] + r["path"])
         style = "-" if r["depth"] == "designed" else "--"
@@ -410,7 +432,8 @@ def report(mode: str, wall_s: float) -> dict:
     parts = [f"### {title} ({len(table_rows)} experiments, {wall_s:.0f} s this run)\n",
              "The whole robot free in a LIGGGHTS bed (learning.dem.crawler: staggered quasi-static coupling, six "
              "balances about the centre of mass per stretch) beside the simulator (learning.sim.crawler, today's planar "
-             "body, SimConfig defaults) on the very same joint commands. Grains "
+             "body; \"simulator\": joints that follow their commands as the DEM's do, \"sim+servo\": its default "
+             "servos) on the very same joint commands. Grains "
              f"{', '.join(f'{k} {v:g} mm' for k, v in cfg.diameter_mm.items())}; {cfg.cycles} gait cycle(s); fastest "
              f"point near the grains at {cfg.setup.speed:g} m/s; at most {cfg.setup.iterations} runs per stretch "
              f"(balanced: every row within {cfg.setup.tol:g} W). Hold: the share of power-stroke steps in which the "
@@ -436,8 +459,6 @@ def report(mode: str, wall_s: float) -> dict:
 
 
 def publish(result: dict, md_path: Path = HERE / "results.md", json_path: Path = HERE / "results.json") -> str:
-    from benchmarks.dem import publish as write
-
     name = "dem-crawler-quick" if result["mode"] == "quick" else "dem-crawler"
     section = result.pop("markdown")
     write(section, result.pop("images"), result, md_path, json_path, name)
@@ -450,6 +471,13 @@ def refuse(message: str) -> None:
     raise SystemExit(2)
 
 
+def check_options(argv: list[str], allowed: tuple[str, ...] = ("--quick",)) -> None:
+    """Refuse an option dem-crawler does not know (a misspelt --quick must not start the full run)."""
+    for a in argv:
+        if a.startswith("--") and a not in allowed:
+            refuse(f"{a}: unknown option of dem-crawler; allowed: {', '.join(allowed)}")
+
+
 def main(argv: list[str]) -> None:
     quick = "--quick" in argv
     workers = None
@@ -459,9 +487,7 @@ def main(argv: list[str]) -> None:
         if not text.isdigit() or not 1 <= int(text) <= 8:
             refuse(f"--workers = {text!r}: must be an integer in [1, 8]")
         workers = int(text)
-    unknown = [a for a in argv if a.startswith("--") and a not in ("--quick", "--workers", "--table")]
-    if unknown:
-        refuse(f"{unknown[0]}: unknown option of dem-crawler; allowed: --quick, --workers N (1-8), --table")
+    check_options(argv, ("--quick", "--workers", "--table"))
     mode = "quick" if quick else "full"
     result = report(mode, 0.0) if "--table" in argv else run(quick, workers)
     print(publish(result))

@@ -36,6 +36,8 @@ def main(argv: list[str]) -> None:
     unknown = set(names) - set(SUITES)
     if unknown:
         raise SystemExit(f"unknown benchmark(s) {', '.join(sorted(unknown))}: choose from {', '.join(SUITES)}")
+    if "dem-crawler" in names:
+        dem_crawler.check_options(argv)
     md_path, json_path = HERE / "results.md", HERE / "results.json"
     t0 = time.perf_counter()
     for name in names:

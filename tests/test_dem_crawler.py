@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon
 
+from benchmarks.dem_crawler import immersed_sweep, main
 from learning.dem.body_mesh import BodyMesh, area_moments, body_mesh, ground_stiffness
 from learning.dem.geometry import rotation_matrix, sheet
 from learning.dem.pose import (Balance, Pose, apply_screw, level, log_rotation, relative, rotvec, screw, solve,
@@ -134,8 +135,6 @@ def test_body_mesh_of_the_design():
 
 
 def test_hold_measure_reads_holding_and_slipping():
-    from benchmarks.dem_crawler import immersed_sweep
-
     body = body_mesh(default_morphology(), 0.02, 0.01)
     qa, qb = np.array([-0.6, -0.6, 0.3, 0.3]), np.array([-0.6, -0.6, 0.0, 0.0])  # fins down, swept back
     still = level(0.0)
@@ -199,3 +198,13 @@ def test_dem_pushed_body_slides_forward(tiny_bed):
     assert dx > 4e-3 and abs(dy) < 0.5 * dx
     # the grains hold it back (Coulomb plus plowing: backward, at least half of mu W)
     assert -np.mean([s.hull_force[0] for s in gait]) > 0.5 * mu * body.weight
+
+
+@pytest.mark.parametrize("argv, word", [(["--workers", "0"], "--workers = '0'"), (["--quik"], "--quik"),
+                                        (["--workers"], "--workers = ''")])
+def test_benchmark_refuses_bad_options(argv, word, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert word in err and len(err.splitlines()) == 1

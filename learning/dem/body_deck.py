@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import shutil
 from dataclasses import dataclass
-from pathlib import Path as FilePath
 
 import numpy as np
 
@@ -107,7 +106,3 @@ def play(ws: Workspace, bed: Bed, meshes: dict[str, np.ndarray], segments: list[
         for f in d.glob("*.stl"):
             f.unlink()
     return Loads(times, cents, forces, after, run.seconds)
-
-
-def remove(directory: FilePath) -> None:
-    shutil.rmtree(directory, ignore_errors=True)

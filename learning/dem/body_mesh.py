@@ -125,14 +125,12 @@ def ground_stiffness(body: BodyMesh, zeta_n_cm3: float, friction: float, grain_m
     sigma = zeta |z| (Li, Zhang & Goldman, Science 339:1408, 2013) and on Coulomb friction mu W built
     up over one grain diameter (the simulator's regulariser eps ~ a grain, learning.sim.crawler):
     K = sum_i a_i B_i^T diag(k_h, k_h, zeta) B_i, B_i = [I | -[r_i]x] the element's displacement per
-    increment, r_i from the centre of mass, k_h = mu W / (d A). The Winkler modulus is at most
-    W / (d A): the grains' tops stand up to a radius above the mean surface the depth law counts from,
-    so a body put down on them carries its weight only after about a diameter of sinking."""
+    increment, r_i from the centre of mass, k_h = mu W / (d A). (A plate pressed one coarse grain
+    into the DEM bed carries ~50 W, the same zeta A d: RFT's modulus is the DEM's too.)"""
     outline = body.belly if body.belly is not None else _footprint(body.hull)
     pts, areas, _ = raster(Polygon(outline), 12, 8)
     r = np.column_stack([pts, np.zeros(len(pts))]) - body.com
-    k = np.array([friction * body.weight / (grain_m * areas.sum())] * 2
-                 + [min(zeta_n_cm3 * 1e6, body.weight / (grain_m * areas.sum()))])
+    k = np.array([friction * body.weight / (grain_m * areas.sum())] * 2 + [zeta_n_cm3 * 1e6])
     K = np.zeros((6, 6))
     for ri, ai in zip(r, areas):
         B = np.hstack([np.eye(3), -_cross(ri)])

@@ -21,9 +21,9 @@ import numpy as np
 from learning.dem.body_deck import Segment, play
 from learning.dem.body_mesh import BodyMesh, ground_stiffness
 from learning.dem.pose import Balance, Pose, level, relative, screw, solve, step, weight_wrench, wrench
+from learning.dem.runner import DemError
 from learning.dem.simulation import Bed, Workspace
 
-NAMES = ("hull", "finl", "finr")
 HORIZONTAL = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 1.0])  # x, y and yaw of the increment carry over
 
 
@@ -178,6 +178,7 @@ def crawl(ws: Workspace, bed: Bed, body: BodyMesh, q: np.ndarray, setup: CrawlSe
                     float(sum(runs)), float(duration))
         out.stretches.append(s)
         state.update(pose=new, bed=loads.after)
+        _check_on_bed(body, new, bed.box, phase, index)
         if on_stretch is not None:
             on_stretch(s)
         # the next stretch's first guess: the horizontal motion goes on, the vertical ones start from
@@ -199,6 +200,14 @@ def crawl(ws: Workspace, bed: Bed, body: BodyMesh, q: np.ndarray, setup: CrawlSe
             u = one("gait", k, qa, qb, u, setup.iterations, bal)
     out.bed = state["bed"]
     return out
+
+
+def _check_on_bed(body: BodyMesh, pose: Pose, box, phase: str, index: int) -> None:
+    """DemError when the hull's footprint has left the container (the experiment cannot go on)."""
+    xy = pose.world(body.hull.reshape(-1, 3))[:, :2]
+    if xy[:, 0].min() < box.x0 or xy[:, 0].max() > box.x1 or xy[:, 1].min() < box.y0 or xy[:, 1].max() > box.y1:
+        raise DemError(f"the body left the bed in the {phase} at step {index} (frame at x = {100 * pose.o[0]:.1f}, "
+                       f"y = {100 * pose.o[1]:.1f} cm)")
 
 
 def _grain_top(bed: Bed, body: BodyMesh) -> float:

@@ -134,6 +134,7 @@ class Balance:
     max_shift: float = 0.01  # m: largest change of the centre of mass per iteration
     max_turn: float = 0.1  # rad: largest change of attitude per iteration
     band: float = 30.0  # a secant stiffness is kept within a factor `band` of the first estimate (norms)
+    soften: float = 4.0  # where the grains did not resist a step, the next one is this much longer
 
     def scaled(self, r: np.ndarray) -> np.ndarray:
         r = np.asarray(r, dtype=float)
@@ -157,13 +158,15 @@ def secant(K: np.ndarray, K0: np.ndarray, u0: np.ndarray, r0: np.ndarray, u1: np
            balance: Balance) -> np.ndarray:
     """The BFGS update of the stiffness from two runs (u0, r0), (u1, r1) from the same start, so that
     K (u1 - u0) = -(r1 - r0) and K stays symmetric positive definite (Nocedal & Wright, Numerical
-    Optimization, 2006, eq. 6.19). Kept as it was where the wrench did not resist the change
-    (y.s <= 0: noise, or no contact) or the update would take K more than `band` times from K0."""
+    Optimization, 2006, eq. 6.19). Where the wrench did not resist the change (y.s <= 0: no contact,
+    or noise) the ground is taken `soften` times softer, so the next step goes that much farther;
+    an update that would take K more than `band` times from K0 is not made."""
     s, y = np.asarray(u1) - np.asarray(u0), -(np.asarray(r1) - np.asarray(r0))
     K = np.asarray(K, dtype=float)
     Ks = K @ s
     if y @ s <= 1e-12 * np.linalg.norm(y) * np.linalg.norm(s) or s @ Ks <= 0:
-        return K
+        soft = K / balance.soften
+        return soft if np.linalg.norm(soft) >= np.linalg.norm(K0) / balance.band else K
     new = K + np.outer(y, y) / (y @ s) - np.outer(Ks, Ks) / (s @ Ks)
     ratio = np.linalg.norm(new) / np.linalg.norm(K0)
     return new if 1.0 / balance.band <= ratio <= balance.band else K
