@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import sys
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
@@ -129,9 +130,10 @@ def gait_paths(cfg: Config, gaits_file: Path) -> dict:
     return {k: {g: np.asarray(v) for g, v in d.items()} for k, d in stored.items()}
 
 
-def bed_box(cfg: Config, bodies: list[tuple[BodyMesh, np.ndarray]], travel: float) -> Box:
+def bed_box(cfg: Config, bodies: list[tuple[BodyMesh, np.ndarray]], travel: float, behind: float = 0.03) -> Box:
     """A container for every body and path: the hull's footprint and every fin point below the belly
-    over the path, `travel` m of advance ahead, `margin` around and below the deepest fin."""
+    over the path, `travel` m of advance ahead and `behind` m of retreat, `margin` around and below
+    the deepest fin."""
     lo, hi, deepest = np.array([np.inf, np.inf]), np.array([-np.inf, -np.inf]), 0.0
     for body, cmd in bodies:
         lo, hi = np.minimum(lo, body.hull[..., :2].reshape(-1, 2).min(0)), np.maximum(hi, body.hull[..., :2].reshape(-1, 2).max(0))
@@ -144,7 +146,7 @@ def bed_box(cfg: Config, bodies: list[tuple[BodyMesh, np.ndarray]], travel: floa
                     lo, hi = np.minimum(lo, wet[:, :2].min(0)), np.maximum(hi, wet[:, :2].max(0))
                     deepest = min(deepest, float(wet[:, 2].min()))
     m = cfg.margin
-    return Box(lo[0] - m, hi[0] + travel + m, lo[1] - m, hi[1] + m, -deepest + m)
+    return Box(lo[0] - m - behind, hi[0] + travel + m, lo[1] - m, hi[1] + m, -deepest + m)
 
 
 def medium_box(cfg: Config, med: str, gaits: dict) -> Box:
@@ -291,25 +293,33 @@ def run(quick: bool = False, workers: int | None = None) -> dict:
     done = json.loads(path.read_text()) if path.exists() else {}
     todo = [e for e in experiments(cfg) if key(e) not in done]
     print(f"dem-crawler: {len(todo)} of {len(experiments(cfg))} experiments to run", file=sys.stderr, flush=True)
+    lock = threading.Lock()
+
+    def store(e: dict, fut) -> None:  # as each experiment finishes, in whatever order
+        res = fut.result()
+        with lock:
+            done = json.loads(path.read_text()) if path.exists() else {}
+            done[key(e)] = res
+            write_atomic(path, json.dumps(done, default=float) + "\n")
+        print(f"dem-crawler: {key(e)} " + (f"failed: {res['failed']}" if "failed" in res else
+              f"{res['dx per cycle cm']:.2f} cm/cycle, hold {res['hold share']:.2f}") + f", {res['wall_s']:.0f} s",
+              file=sys.stderr, flush=True)
+
     try:
         with Workspace() as beds_ws, ProcessPoolExecutor(max_workers=workers or cfg.workers) as pool:
-            boxes = {med: medium_box(cfg, med, gaits) for med in {e["medium"] for e in todo}}
-            beds = {}
-            for e in todo:  # each bed poured once (deterministic for its seed), every experiment starts from a copy
-                if (e["medium"], e["pour"]) not in beds:
-                    beds[e["medium"], e["pour"]] = pour(beds_ws, MEDIA[e["medium"]], CoarseGraining(
-                        cfg.diameter_mm[e["medium"]]), boxes[e["medium"]], seed=e["pour"])
-            futures = {pool.submit(run_one, mode, e, gaits[e["fin"]][e["gait"]][0].tolist(),
-                                   beds[e["medium"], e["pour"]]): e for e in todo}
+            futures = []
+            # each medium's beds poured once (deterministic for their seeds) just before its experiments are
+            # handed out in order, so the workers start on one medium while the next one's beds are poured
+            for med in dict.fromkeys(e["medium"] for e in todo):
+                box = medium_box(cfg, med, gaits)
+                beds = {seed: pour(beds_ws, MEDIA[med], CoarseGraining(cfg.diameter_mm[med]), box, seed=seed)
+                        for seed in dict.fromkeys(e["pour"] for e in todo if e["medium"] == med)}
+                for e in (e for e in todo if e["medium"] == med):
+                    fut = pool.submit(run_one, mode, e, gaits[e["fin"]][e["gait"]][0].tolist(), beds[e["pour"]])
+                    fut.add_done_callback(lambda f, e=e: store(e, f))
+                    futures.append(fut)
             for fut in futures:
-                e = futures[fut]
-                res = fut.result()
-                done = json.loads(path.read_text()) if path.exists() else {}
-                done[key(e)] = res
-                write_atomic(path, json.dumps(done, default=float) + "\n")
-                print(f"dem-crawler: {key(e)} " + (f"failed: {res['failed']}" if "failed" in res else
-                      f"{res['dx per cycle cm']:.2f} cm/cycle, hold {res['hold share']:.2f}") + f", {res['wall_s']:.0f} s",
-                      file=sys.stderr, flush=True)
+                fut.result()
     except DemError as err:
         print(f"dem-crawler: {err}", file=sys.stderr)
         raise SystemExit(2) from None

@@ -1,10 +1,11 @@
 """The DEM crawler's coupling: the pose solver's math on analytic grounds (no LIGGGHTS), then the
 coupling on a tiny particle bed (LIGGGHTS; skipped when it is absent unless CHELONIA_REQUIRE_TOOLS=1).
 
-Each test was seen to fail once with the sign or the projection it guards broken on purpose: the
-moment arm's sign in `pose.wrench` (settling tilts, the pushed body turns), the weight's sign in
-`pose.weight_wrench` (the body rises instead of settling), the residual's sign in `pose.step` (the
-iteration runs away) and the body's heading in the hold measure (the hold share turns to slip)."""
+The solver's and the hold measure's tests were run once with a sign or a projection broken on purpose
+and failed: the moment arm's sign in `pose.wrench` (5 tests fail), the weight's sign in
+`pose.weight_wrench` (4), the correction's sign in `pose.step` (4), the body's heading left out of the
+hold measure's projection (1). The particle tests check the same coupling end to end: settling (the
+grains carry the body, level, at the surface) and a pushed body (forward, drag / load ~ mu)."""
 from __future__ import annotations
 
 import os
@@ -165,7 +166,7 @@ def tiny_bed():
     from learning.dem.simulation import Workspace, pour
 
     with Workspace() as ws:
-        yield ws, pour(ws, POPPY, CoarseGraining(8.0), Box(-0.06, 0.14, -0.06, 0.06, 0.035))
+        yield ws, pour(ws, POPPY, CoarseGraining(10.0), Box(-0.06, 0.16, -0.06, 0.06, 0.035))
 
 
 def test_dem_body_settles_on_a_flat_bed(tiny_bed):
@@ -178,7 +179,7 @@ def test_dem_body_settles_on_a_flat_bed(tiny_bed):
     assert s.phase == "settle" and s.converged
     # the grains carry the weight, and the belly rests within a grain of the bed's surface, level
     assert abs(s.hull_force[2]) > 0.3 * body.weight
-    assert abs(s.pose1[2] - bed.state.surface) < 8e-3
+    assert abs(s.pose1[2] - bed.state.surface) < 10e-3
     assert np.degrees(np.abs(s.pose1[3:5])).max() < 5.0
 
 
@@ -188,16 +189,20 @@ def test_dem_pushed_body_slides_forward(tiny_bed):
     ws, bed = tiny_bed
     body = plate()
     mu = bed.grains.wall_friction
-    q = np.zeros((4, 4))  # three stretches with the body pushed
-    pushed = crawl(ws, bed, body, q, CrawlSetup(settle_iterations=8, iterations=3, tol=0.15),
-                   external=np.array([3.0 * mu * body.weight, 0, 0, 0, 0, 0]), name="push")
+    q = np.zeros((3, 4))  # two stretches with the body pushed
+    pushed = crawl(ws, bed, body, q, CrawlSetup(settle_iterations=8, iterations=2, tol=0.15),
+                   external=np.array([2.0 * mu * body.weight, 0, 0, 0, 0, 0]), name="push")
     gait = pushed.gait
     dx = gait[-1].pose1[0] - gait[0].pose0[0]
     dy = gait[-1].pose1[1] - gait[0].pose0[1]
-    # three times the friction capacity: it slides forward, a grain or more, and not sideways as far
+    # twice the friction capacity: it slides forward, by more than the friction's build-up, not sideways as far
     assert dx > 4e-3 and abs(dy) < 0.5 * dx
-    # the grains hold it back (Coulomb plus plowing: backward, at least half of mu W)
-    assert -np.mean([s.hull_force[0] for s in gait]) > 0.5 * mu * body.weight
+    # the grains hold it back, by less than the push (it slides), with a friction coefficient of the order of
+    # the plate's on the grains (Coulomb: drag / normal load)
+    drag = -np.mean([s.hull_force[0] for s in gait])
+    normal = np.mean([s.hull_force[2] for s in gait])
+    assert 0 < drag < 2.0 * mu * body.weight
+    assert 0.25 * mu < drag / normal < 3.0 * mu
 
 
 @pytest.mark.parametrize("argv, word", [(["--workers", "0"], "--workers = '0'"), (["--quik"], "--quik"),

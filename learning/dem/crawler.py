@@ -9,7 +9,7 @@ gives the wrench about the centre of mass over the stretch's last part (`read_fr
 it is the residual of the six balances. The stretch is rerun from the same bed with u corrected by
 the residual over the ground's stiffness (learning.dem.pose.solve) until it balances or the
 iterations run out; the accepted run's bed and pose start the next stretch, whose first guess is the
-last increment. Before the gait the body is put down on the bed with its fins lifted (settling),
+last one's residual correction. Before the gait the body is put down on the bed with its fins lifted (settling),
 then the fins are lowered to the gait's first pose (entry). Units SI."""
 from __future__ import annotations
 
@@ -24,7 +24,6 @@ from learning.dem.pose import Balance, Pose, level, relative, screw, solve, step
 from learning.dem.runner import DemError
 from learning.dem.simulation import Bed, Workspace
 
-HORIZONTAL = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 1.0])  # x, y and yaw of the increment carry over
 
 
 @dataclass(frozen=True)
@@ -181,9 +180,11 @@ def crawl(ws: Workspace, bed: Bed, body: BodyMesh, q: np.ndarray, setup: CrawlSe
         _check_on_bed(body, new, bed.box, phase, index)
         if on_stretch is not None:
             on_stretch(s)
-        # the next stretch's first guess: the horizontal motion goes on, the vertical ones start from
-        # rest, and what this stretch left unbalanced is corrected (one step of the iteration)
-        return step(fit.u * HORIZONTAL, fit.residual, k0, balance)
+        # the next stretch's first guess: the body at rest (quasi-static: no motion without a cause) moved by
+        # what this stretch left unbalanced (one step of the iteration); over a ground that did not carry the
+        # hull the step is `soften` times longer (it has yet to reach the grains)
+        airborne = forces["hull"][2] < 0.1 * body.weight
+        return step(np.zeros(6), fit.residual, k0 / balance.soften if airborne else k0, balance)
 
     settle = dataclasses.replace(base, max_shift=max(setup.gap * d + 0.25 * d, 1e-4))
     settle_u = np.array([0, 0, -(setup.gap * d + body.weight / k0[2, 2]), 0, 0, 0])
