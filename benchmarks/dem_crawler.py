@@ -393,39 +393,44 @@ def ranking(summary_rows: list[dict], column: str) -> dict:
 
 
 def figure(mode: str):
-    """The bed (its surface where the body started) and the body's path per fin, top view and pitch."""
+    """Per fin: the bed seen from above with the belly's outline where the body started and ended and
+    the body frame's path of each experiment (top row), and the body's pitch along its advance (bottom)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    done = json.loads(results_file(mode).read_text())
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
-    first = next(r for r in done.values() if "failed" not in r)
-    b = first["box"]
-    axes[0].add_patch(plt.Rectangle((100 * b["x0"], 100 * b["y0"]), 100 * (b["x1"] - b["x0"]), 100 * (b["y1"] - b["y0"]),
-                                    color="tan", alpha=0.35, label=f"bed ({first['grains']} grains of {first['d_mm']:g} mm)"))
-    for i, (k, r) in enumerate(done.items()):
-        if r["pour"] != 1 or r["medium"] != "poppy" or "failed" in r:
-            continue
-        p = np.array([r["start"]] + r["path"])
-        style = "-" if r["depth"] == "designed" else "--"
-        colour = f"C{list(FINS).index(r['fin'])}"
-        label = f"{r['fin']} {r['depth']} {r['gait']}"
-        axes[0].plot(100 * p[:, 0], 100 * p[:, 1], style, color=colour, lw=1, label=label,
-                     marker="o" if r["gait"] == "hand" else "s", ms=2)
-        axes[1].plot(100 * (p[:, 0] - p[0, 0]), np.degrees(p[:, 4]), style, color=colour, lw=1,
-                     marker="o" if r["gait"] == "hand" else "s", ms=2)
-    axes[0].set_xlabel("x (cm)")
-    axes[0].set_ylabel("y (cm)")
-    axes[0].set_title("the bed and the body frame's path (poppy)")
-    axes[0].set_aspect("equal")
-    axes[0].legend(fontsize=5, ncol=2)
-    axes[1].set_xlabel("advance (cm)")
-    axes[1].set_ylabel("pitch (deg, + nose down)")
-    axes[1].set_title("body pitch along the path")
-    for ax in axes:
-        ax.grid(alpha=0.3)
+    done = [r for r in json.loads(results_file(mode).read_text()).values() if "failed" not in r]
+    fig, axes = plt.subplots(2, len(FINS), figsize=(4 * len(FINS), 7), squeeze=False)
+    for j, letter in enumerate(FINS):
+        top, side = axes[0, j], axes[1, j]
+        mine = [r for r in done if r["fin"] == letter and r["medium"] == done[0]["medium"]]
+        if mine:
+            b = mine[0]["box"]
+            top.add_patch(plt.Rectangle((100 * b["x0"], 100 * b["y0"]), 100 * (b["x1"] - b["x0"]),
+                                        100 * (b["y1"] - b["y0"]), color="tan", alpha=0.35,
+                                        label=f"bed, {mine[0]['grains']} grains of {mine[0]['d_mm']:g} mm"))
+            belly = np.column_stack([np.asarray(design_of(letter, False).belly_mm) / 1000.0,
+                                     np.zeros(len(design_of(letter, False).belly_mm))])
+        for k, r in enumerate(mine):
+            p = np.array([r["start"]] + r["path"])
+            style = ("-" if r["depth"] == "designed" else "--")
+            colour = f"C{k}"
+            label = f"{r['depth']}, {r['gait']} gait, pour {r['pour']}"
+            top.plot(100 * p[:, 0], 100 * p[:, 1], style, color=colour, marker=".", ms=3, lw=1, label=label)
+            for c in (p[0], p[-1]):
+                ring = _pose(c).world(belly)
+                top.fill(100 * ring[:, 0], 100 * ring[:, 1], color=colour, alpha=0.12)
+            side.plot(100 * (p[:, 0] - p[0, 0]), np.degrees(p[:, 4]), style, color=colour, marker=".", ms=3, lw=1)
+        top.set_title(f"fin {letter} ({FINS[letter]}): bed, belly and path")
+        top.set_xlabel("x (cm)")
+        top.set_ylabel("y (cm)")
+        top.set_aspect("equal")
+        top.legend(fontsize=6, loc="lower right")
+        side.set_xlabel("advance (cm)")
+        side.set_ylabel("pitch (deg, + nose down)")
+        for ax in (top, side):
+            ax.grid(alpha=0.3)
     fig.tight_layout()
     return fig, plt
 
@@ -499,7 +504,12 @@ def main(argv: list[str]) -> None:
         workers = int(text)
     check_options(argv, ("--quick", "--workers", "--table"))
     mode = "quick" if quick else "full"
-    result = report(mode, 0.0) if "--table" in argv else run(quick, workers)
+    if "--table" in argv:  # the tables again from what is stored, under the last run's wall time
+        stored = json.loads((HERE / "results.json").read_text()).get(
+            "dem-crawler-quick" if quick else "dem-crawler", {}) if (HERE / "results.json").exists() else {}
+        result = report(mode, float(stored.get("wall_s", 0.0)))
+    else:
+        result = run(quick, workers)
     print(publish(result))
 
 
