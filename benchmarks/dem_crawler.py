@@ -444,7 +444,9 @@ def report(mode: str, wall_s: float) -> dict:
     title = "DEM crawler, quick" if mode == "quick" else "DEM crawler"
     cfg = QUICK if mode == "quick" else FULL
     ranks_dem, ranks_sim = ranking(summ, "dx/cycle DEM cm"), ranking(summ, "dx/cycle simulator cm")
-    parts = [f"### {title} ({len(table_rows)} experiments, {wall_s:.0f} s this run)\n",
+    total = len(experiments(cfg))
+    when = f"{wall_s:.0f} s this run" if wall_s > 0 else "a run in progress, tables from what it has stored"
+    parts = [f"### {title} ({len(table_rows)} of {total} experiments, {when})\n",
              "The whole robot free in a LIGGGHTS bed (learning.dem.crawler: staggered quasi-static coupling, six "
              "balances about the centre of mass per stretch) beside the simulator (learning.sim.crawler, today's planar "
              "body; \"simulator\": joints that follow their commands as the DEM's do, \"sim+servo\": its default "
