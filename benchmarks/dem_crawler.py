@@ -426,7 +426,8 @@ def figure(mode: str):
         top.set_xlabel("x (cm)")
         top.set_ylabel("y (cm)")
         top.set_aspect("equal")
-        top.legend(fontsize=6, loc="lower right")
+        if mine:
+            top.legend(fontsize=6, loc="lower right")
         side.set_xlabel("advance (cm)")
         side.set_ylabel("pitch (deg, + nose down)")
         for ax in (top, side):
