@@ -28,8 +28,8 @@ from learning.dem.simulation import Bed, Workspace
 
 @dataclass(frozen=True)
 class CrawlSetup:
-    speed: float = 0.2  # m/s of the fastest point near the grains (quasi-static: rho v^2 ~ 22 Pa against
-    # ~2500 Pa per cm of depth in poppy, granular-rft.md)
+    speed: float = 0.2  # m/s of the fastest point near the grains (quasi-static: the bulk density's rho v^2 ~ 22 Pa
+    # against RFT's zeta |z| ~ 2500 Pa per cm of depth in poppy, learning.dem.grains.POPPY)
     max_segment_deg: float = 5.0  # a stretch's joint motion is cut into screws of at most this turn
     samples: int = 12  # load samples per stretch, at least
     read_from: float = 0.7  # the balance is read over the stretch's last 30 % (where the pose is nearly its end's)
