@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from learning.dem.geometry import Path, Slide, Turn
+from learning.dem.geometry import Path, Turn
 from learning.dem.grains import CoarseGraining, Grains
 
 CONTACT = "model hertz tangential history rolling_friction epsd2"

@@ -61,12 +61,12 @@ _POPPY_COEF, _POPPY_ZETA = normalised(POPPY_LP)
 POPPY = Grains(
     name="poppy",
     diameter_mm=1.0,  # "1 mm poppy seeds": Li, Umbanhowar, Komsuoglu, Koditschek & Goldman, PNAS 106:3029 (2009)
-    size_classes=(0.9, 1.0, 1.1),  # homogeneous seeds (granular-rft.md media table); +-10 % avoids crystallising
+    size_classes=(0.9, 1.0, 1.1),  # homogeneous seeds (Luck et al., RSS 2017); +-10 % avoids crystallising
     class_mass_fractions=(0.3, 0.4, 0.3),
-    density=930.0,  # bulk 540 kg/m^3 (granular-rft.md) / loose packing phi = 0.58 (Li et al. 2009, loosest bed)
-    bulk_density=540.0,  # lab poppy bed, 0.54 g/ml (granular-rft.md media table)
+    density=930.0,  # bulk 540 kg/m^3 (Luck et al., RSS 2017) / loose packing phi = 0.58 (Li et al. 2009, loosest bed)
+    bulk_density=540.0,  # lab poppy bed, 0.54 g/ml (Luck et al., RSS 2017)
     friction=0.45,  # internal friction ~0.46 that Li 2013's zeta(mu) fit gives for zeta_LP = 0.254 N/cm^3
-    wall_friction=0.3,  # poster-board on poppy seeds: the belly prior mu_b ~ 0.3 (granular-rft.md)
+    wall_friction=0.3,  # poster-board on poppy seeds: the belly prior mu_b ~ 0.3 (docs/references.md#media-priors)
     rolling_friction=0.1,  # kidney-shaped seeds: rolling resistance as shape proxy (Wensrich & Katterfeld,
     # Powder Technol. 217:409, 2012); EPSD2 law of Ai, Chen, Rotter & Ooi, Powder Technol. 206:269 (2011)
     restitution=0.5,  # assumed: slow dense flow is insensitive to e (da Cruz et al., PRE 72:021309, 2005)
@@ -74,7 +74,7 @@ POPPY = Grains(
     youngs=1e7,  # soft grain: overlap ~1.4 % of d at the RFT stress 2.5 cm deep (see `overlap_fraction`)
     rft_zeta=_POPPY_ZETA,  # loose-packed poppy table of Li, Zhang & Goldman, Science 339:1408 (2013), Table S2
     rft_coef=tuple(_POPPY_COEF),
-    belly_friction=0.3,  # granular-rft.md prior
+    belly_friction=0.3,  # prior, docs/references.md#media-priors
 )
 
 DESERT = Grains(
@@ -83,16 +83,16 @@ DESERT = Grains(
     size_classes=(1 / 1.3, 1.0, 1.3),  # log-normal, geometric std ~1.3: well-sorted dune sand (Bagnold 1941)
     class_mass_fractions=(0.25, 0.5, 0.25),
     density=2650.0,  # quartz (CRC Handbook of Chemistry and Physics)
-    bulk_density=1460.0,  # desert sand 1.46 g/ml (granular-rft.md media table): phi = 0.55
+    bulk_density=1460.0,  # desert sand 1.46 g/ml (Luck et al., RSS 2017): phi = 0.55
     friction=0.5,  # quartz sand DEM practice for spheres (Coetzee, Powder Technol. 310:104, 2017, review)
-    wall_friction=0.5,  # poster-board on sand: the belly prior mu_b ~ 0.4-0.6 (granular-rft.md)
+    wall_friction=0.5,  # poster-board on sand: the belly prior mu_b ~ 0.4-0.6 (docs/references.md#media-priors)
     rolling_friction=0.3,  # angular grains: rolling resistance as shape proxy (Wensrich & Katterfeld 2012)
     restitution=0.6,  # assumed: slow dense flow is insensitive to e (da Cruz et al. 2005)
     poisson=0.3,
     youngs=8e7,  # soft grain, scaled with the medium's 8x larger stress to keep the overlap of POPPY
-    rft_zeta=2.0,  # the simulator's desert prior: rho g (894 mu^3 - 386 mu^2 + 89 mu) at mu = 0.65 (granular-rft.md)
+    rft_zeta=2.0,  # the simulator's desert prior: rho g (894 mu^3 - 386 mu^2 + 89 mu) at mu = 0.65 (Li, Zhang & Goldman, Science 2013; docs/references.md#media-priors)
     rft_coef=tuple(GENERIC),
-    belly_friction=0.5,  # granular-rft.md prior 0.4-0.6
+    belly_friction=0.5,  # prior 0.4-0.6, docs/references.md#media-priors
 )
 
 MEDIA = {"poppy": POPPY, "desert": DESERT}

@@ -26,7 +26,7 @@ LI_PLATE = (0.0254, 0.0381, 0.0064)  # m: length in the motion plane, width acro
 class PlateSetup:
     depth_turn: float = 0.025  # m: plate-centre depth where the plunge turns to gamma
     travel: float = 0.015  # m along gamma after the turn
-    speed: float = 0.1  # m/s (quasi-static: rho v^2 ~ 5 Pa against ~ 2500 Pa per cm depth, granular-rft.md)
+    speed: float = 0.1  # m/s (quasi-static: rho v^2 ~ 5 Pa against ~ 2500 Pa per cm depth, docs/references.md#media-priors)
     sample: float = 0.001  # m of travel per force sample
     read_from: float = 0.4  # alpha from this fraction of the travel on (the force builds up over the first part)
     depths: tuple[float, ...] = (0.015, 0.025, 0.035)  # m: where the gamma = 90 intrusion is read
