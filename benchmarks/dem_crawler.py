@@ -262,17 +262,18 @@ def _pose(c) -> Pose:
 
 def simulator_side(result: dict, **options) -> dict:
     """The simulator's measures on the DEM experiment's joint commands: learning.sim.crawler.Crawler
-    with SimConfig(**options) on the simulator's medium of the same name (today's planar body; a
-    body model is one more option). The commands are fed as targets of one control step each."""
+    with SimConfig(**options) on the simulator's medium of the same name (the planar body, or the
+    six-degree-of-freedom one with body="rigid6"). The commands are fed as targets of one control step each."""
     m = design_of(result["fin"], result["depth"] == "matched")
     cmd = np.asarray(result["q"])
     sim = Crawler(m, sim_medium(result["medium"]), SimConfig(**options))
     out = sim.simulate(cmd[None])  # these commands as targets are executed as they are (then closed back)
-    path = out.at_steps(out.path)[0]
+    pose = out.at_steps(out.pose)[0]  # x, y, height (cm), roll, pitch, yaw (rad) at each control step
     ends = out.sinkage[0, out.substeps - 1::out.substeps]
     h = np.concatenate([ends[:1], ends])
     body = body_mesh(m, 0.02)
-    poses = [Pose(rotvec([0, 0, p[2]]), np.array([p[0] / 100, p[1] / 100, hh / 100])) for p, hh in zip(path, h)]
+    poses = [Pose(rotvec([0, 0, p[5]]) @ rotvec([0, p[4], 0]) @ rotvec([p[3], 0, 0]),
+                  np.array([p[0] / 100, p[1] / 100, hh / 100])) for p, hh in zip(pose, h)]
     n = len(cmd)
     meas = outcomes(body, np.asarray(out.commanded[0])[:n], poses[:n], 0.0, (n - 1) // STEPS_PER_CYCLE)
     return {**meas, "converged": bool(out.converged[0])}
@@ -330,7 +331,7 @@ def run(quick: bool = False, workers: int | None = None) -> dict:
 # column -> SimConfig options. "simulator": the joints follow their commands, as the DEM's do (the same paths);
 # "sim+servo": the simulator as it learns (servos that lag under load). The six-degree-of-freedom body is one
 # more entry, e.g. "sim rigid6": {"servo": False, "body": "rigid6"}
-SIM_COLUMNS = {"simulator": {"servo": False}, "sim+servo": {}}
+SIM_COLUMNS = {"simulator": {"servo": False}, "sim+servo": {}, "sim rigid6": {"servo": False, "body": "rigid6"}}
 
 
 def rows(mode: str, columns: dict | None = None) -> list[dict]:
