@@ -605,6 +605,41 @@ class Ledger:
             out.append(d)
         return out
 
+    # co-design studies: appended, never changed ------------------------------------------------------
+    def has_table(self, name: str) -> bool:
+        """Whether the ledger has table `name` (an old ledger opened read-only may not)."""
+        q = "SELECT 1 FROM sqlite_master WHERE type='table' AND name=?"
+        return self.db.execute(q, (name,)).fetchone() is not None
+
+    def add_study(self, study_id: str, spec: dict[str, Any]) -> None:
+        with self.transaction() as db:
+            db.execute("INSERT INTO studies VALUES (?,?,?)", (study_id, json.dumps(spec, sort_keys=True), time.time()))
+
+    def study_row(self, study_id: str) -> dict[str, Any] | None:
+        """A study's id, settings and creation time, or None."""
+        if not self.has_table("studies"):
+            return None
+        row = self.db.execute("SELECT * FROM studies WHERE id=?", (study_id,)).fetchone()
+        return None if row is None else {"id": row["id"], "spec": json.loads(row["spec"]), "created": row["created"]}
+
+    def study_ids(self) -> list[str]:
+        if not self.has_table("studies"):
+            return []
+        return [r["id"] for r in self.db.execute("SELECT id FROM studies ORDER BY created, id")]
+
+    def add_candidate(self, study_id: str, values: dict[str, Any]) -> None:
+        """Append a candidate row (its columns as values, JSON already encoded); sqlite3.IntegrityError
+        when the study already has this candidate number."""
+        cols = ["study", *values, "created"]
+        with self.transaction() as db:
+            db.execute(
+                f"INSERT INTO candidates ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})",
+                (study_id, *values.values(), time.time()),
+            )
+
+    def candidate_rows(self, study_id: str) -> list[sqlite3.Row]:
+        return self.db.execute("SELECT * FROM candidates WHERE study=? ORDER BY n", (study_id,)).fetchall()
+
 
 def recorded_version(row: dict[str, Any]) -> str | None:
     """The simulator model a run or evaluation was recorded with (None for the robot); rows from

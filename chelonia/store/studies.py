@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import sqlite3
-import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -48,50 +47,36 @@ class Candidate:
 
 
 def add_study(ledger: Ledger, study_id: str, spec: dict[str, Any]) -> None:
-    with ledger.transaction() as db:
-        db.execute("INSERT INTO studies VALUES (?,?,?)", (study_id, json.dumps(spec, sort_keys=True), time.time()))
-
-
-def _recorded(ledger: Ledger) -> bool:
-    """Whether the ledger has the studies table (a ledger of schema < 4 opened read-only has not)."""
-    return ledger.db.execute("SELECT 1 FROM sqlite_master WHERE type='table' AND name='studies'").fetchone() is not None
+    ledger.add_study(study_id, spec)
 
 
 def study(ledger: Ledger, study_id: str) -> dict[str, Any]:
     """A study's settings and creation time; UserError when the ledger has no such study."""
-    row = ledger.db.execute("SELECT * FROM studies WHERE id=?", (study_id,)).fetchone() if _recorded(ledger) else None
+    row = ledger.study_row(study_id)
     if row is None:
         raise UserError(f"study {study_id!r} not found in {ledger.path} (see `chelonia studies`)")
-    return {"id": row["id"], "spec": json.loads(row["spec"]), "created": row["created"]}
+    return row
 
 
 def studies(ledger: Ledger) -> list[dict[str, Any]]:
-    if not _recorded(ledger):
-        return []
-    return [study(ledger, r["id"]) for r in ledger.db.execute("SELECT id FROM studies ORDER BY created, id")]
+    return [study(ledger, i) for i in ledger.study_ids()]
 
 
 def add_candidate(ledger: Ledger, study_id: str, c: Candidate) -> None:
+    values = {
+        "n": c.n,
+        "params": json.dumps(c.params),
+        "tag": c.tag,
+        "parent": c.parent,
+        "score": c.score,
+        "stderr": c.stderr,
+        "reason": c.reason,
+        "runs": json.dumps(c.runs),
+        "scores": json.dumps(c.scores, sort_keys=True),
+        "secondary": json.dumps(c.secondary, sort_keys=True),
+    }
     try:
-        with ledger.transaction() as db:
-            db.execute(
-                "INSERT INTO candidates (study, n, params, tag, parent, score, stderr, reason, runs, scores, "
-                "created, secondary) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
-                (
-                    study_id,
-                    c.n,
-                    json.dumps(c.params),
-                    c.tag,
-                    c.parent,
-                    c.score,
-                    c.stderr,
-                    c.reason,
-                    json.dumps(c.runs),
-                    json.dumps(c.scores, sort_keys=True),
-                    time.time(),
-                    json.dumps(c.secondary, sort_keys=True),
-                ),
-            )
+        ledger.add_candidate(study_id, values)
     except sqlite3.IntegrityError:
         raise UserError(
             f"study {study_id}: candidate {c.n} was recorded by another process; "
@@ -100,7 +85,6 @@ def add_candidate(ledger: Ledger, study_id: str, c: Candidate) -> None:
 
 
 def candidates(ledger: Ledger, study_id: str) -> list[Candidate]:
-    rows = ledger.db.execute("SELECT * FROM candidates WHERE study=? ORDER BY n", (study_id,)).fetchall()
     return [
         Candidate(
             r["n"],
@@ -114,7 +98,7 @@ def candidates(ledger: Ledger, study_id: str) -> list[Candidate]:
             json.loads(r["scores"]),
             _secondary(r),
         )
-        for r in rows
+        for r in ledger.candidate_rows(study_id)
     ]
 
 

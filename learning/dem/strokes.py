@@ -10,11 +10,13 @@ where it touches the surface to `fin_down`), sweep (the base joint from `base_fr
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 from shapely.geometry import Polygon
 
-from learning.dem.geometry import Path, Pose, Turn, rotation_matrix, sheet
+from learning.dem.geometry import Path, Pose, Turn, sheet
+from learning.sim.kinematics import LimbFrames, limb_frames
 from learning.sim.morphology import Morphology
 
 G = 9.81  # m/s^2
@@ -34,24 +36,26 @@ class Limb:
         return cls(tuple(np.asarray(m.shoulder_mm) * 1e-3), tuple(m.base_axis), tuple(np.asarray(m.fin_joint_mm) * 1e-3),
                    tuple(m.fin_axis), tuple(tuple(c) for c in m.fin_frame))
 
-    def _rotations(self, q_fin: float, q_base: float) -> tuple[np.ndarray, np.ndarray]:
-        return rotation_matrix(self.base_axis, q_base), rotation_matrix(self.fin_axis, q_fin)
+    def _frames(self, q_fin: float, q_base: float) -> LimbFrames:
+        """The simulator's own chain (learning.sim.kinematics, kernel.limb_frame) at these angles, in mm."""
+        chain = SimpleNamespace(shoulder_mm=tuple(np.asarray(self.shoulder) * 1e3), base_axis=self.base_axis,
+                                fin_joint_mm=tuple(np.asarray(self.joint) * 1e3), fin_axis=self.fin_axis,
+                                fin_frame=self.frame)
+        return limb_frames(chain, q_fin, q_base)
 
     def place(self, pts: np.ndarray, q_fin: float, q_base: float) -> np.ndarray:
         """Fin-frame points (N, 3) in the body frame: shoulder + Rb (joint + Rf frame p)."""
-        Rb, Rf = self._rotations(q_fin, q_base)
-        local = np.asarray(pts, dtype=float) @ np.asarray(self.frame, dtype=float)  # sum of p_i * column_i
-        return np.asarray(self.shoulder) + (np.asarray(self.joint) + local @ Rf.T) @ Rb.T
+        fr = self._frames(q_fin, q_base)
+        return np.asarray(self.shoulder) + fr.joint_mm[0] * 1e-3 + np.asarray(pts, dtype=float) @ fr.rotation[0].T
 
     def normal(self, q_fin: float, q_base: float) -> np.ndarray:
-        Rb, Rf = self._rotations(q_fin, q_base)
-        return Rb @ Rf @ np.asarray(self.frame, dtype=float)[2]
+        return self._frames(q_fin, q_base).rotation[0][:, 2]
 
     def joint_at(self, q_base: float) -> np.ndarray:
-        return np.asarray(self.shoulder) + rotation_matrix(self.base_axis, q_base) @ np.asarray(self.joint)
+        return np.asarray(self.shoulder) + self._frames(0.0, q_base).joint_mm[0] * 1e-3
 
     def fin_axis_at(self, q_base: float) -> np.ndarray:
-        return rotation_matrix(self.base_axis, q_base) @ np.asarray(self.fin_axis, dtype=float)
+        return self._frames(0.0, q_base).fin_axis[0]
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from shapely.geometry import LineString, Polygon
 
-MAX_MODES = 3
+from learning.sim.kernel import MAX_MODES  # one count of modes: the compiled kernel sizes its arrays by it
 
 
 @dataclass(frozen=True)
