@@ -8,8 +8,10 @@ the very same joint paths.
 Experiments, poppy first, then desert sand in the full run: fins A-D as designed and depth-matched
 (each fin's mount lowered by the stroke experiment's surface offset, so its deepest point reaches as
 deep as the others'), each on a hand-made gait and on its own learned mean gait (GrouPS on sim:poppy,
-the demo's budget). Each experiment's result goes to benchmarks/out/dem-crawler-<mode>.json the
-moment it finishes, and a rerun skips what is there. The tables are built from that file; the
+the demo's budget). Each experiment's result goes to a file the moment it finishes, and a rerun skips
+what is there: the full run's to benchmarks/stored/dem-crawler-full.json, which is tracked, so a run that
+outlasts one sitting is committed part by part and resumed from any clone; the quick run's to the
+untracked benchmarks/out/dem-crawler-quick.json. The learned gaits sit beside each (…-gaits.json). The tables are built from that file; the
 simulator's side is recomputed from the stored joint paths by `simulator_side(..., **options)`, so
 another body model is one more column without rerunning the DEM."""
 from __future__ import annotations
@@ -281,17 +283,24 @@ def simulator_side(result: dict, **options) -> dict:
 
 # --- the run, the file, the tables ---------------------------------------------------------------
 
+STORED = Path(__file__).resolve().parent / "stored"  # tracked: the full run spans sittings and clones
+
+
 def results_file(mode: str) -> Path:
-    return OUT / f"dem-crawler-{mode}.json"
+    return (STORED if mode == "full" else OUT) / f"dem-crawler-{mode}.json"
+
+
+def gaits_file(mode: str) -> Path:
+    return (STORED if mode == "full" else OUT) / "dem-crawler-gaits.json"
 
 
 def run(quick: bool = False, workers: int | None = None) -> dict:
     cfg = QUICK if quick else FULL
     mode = "quick" if quick else "full"
-    OUT.mkdir(exist_ok=True)
-    t0 = time.perf_counter()
-    gaits = gait_paths(cfg, OUT / "dem-crawler-gaits.json")
     path = results_file(mode)
+    path.parent.mkdir(exist_ok=True)
+    t0 = time.perf_counter()
+    gaits = gait_paths(cfg, gaits_file(mode))
     done = json.loads(path.read_text()) if path.exists() else {}
     todo = [e for e in experiments(cfg) if key(e) not in done]
     print(f"dem-crawler: {len(todo)} of {len(experiments(cfg))} experiments to run", file=sys.stderr, flush=True)

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import base64
 import json
+import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -16,7 +18,7 @@ from pathlib import Path
 import websocket
 
 FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--remote-debugging-port=0", "--remote-debugging-address=127.0.0.1")
+         "--disable-component-update", "--disable-sync", "--disable-breakpad", "--disable-crash-reporter", "--remote-debugging-port=0", "--remote-debugging-address=127.0.0.1")
 
 # every <img> decoded (or why not), with its natural size
 IMAGES_JS = """Promise.all([...document.images].map(img => img.decode().then(
@@ -87,9 +89,12 @@ def _devtools_port(profile: Path, proc: subprocess.Popen, timeout: float = 60) -
 
 def check_page(chromium: str, page: Path, screenshot: bool = False, width: int = 1280) -> PageCheck:
     """Open `page` in a fresh headless Chromium (its own profile folder) and report what went wrong."""
-    with tempfile.TemporaryDirectory(prefix="chelonia-chromium-") as profile:
+    # Chromium's helper processes (renderer, utility) may still write into the profile as the browser exits:
+    # the whole process group is stopped and waited for before the folder goes
+    with tempfile.TemporaryDirectory(prefix="chelonia-chromium-", ignore_cleanup_errors=True) as profile:
         proc = subprocess.Popen([chromium, *FLAGS, f"--user-data-dir={profile}", f"--window-size={width},900",
-                                 "about:blank"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                                 "about:blank"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True)
         try:
             port = _devtools_port(Path(profile), proc)
             with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=30) as r:
@@ -116,12 +121,27 @@ def check_page(chromium: str, page: Path, screenshot: bool = False, width: int =
             ws.close()
             return out
         finally:
-            proc.terminate()
+            _stop_group(proc)
+
+
+def _stop_group(proc: subprocess.Popen) -> None:
+    """SIGTERM to Chromium's process group, SIGKILL to what is left after a grace, until no member answers."""
+    for sig, grace in ((signal.SIGTERM, 20.0), (signal.SIGKILL, 5.0)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(timeout=grace)
+        except subprocess.TimeoutExpired:
+            continue
+        deadline = time.monotonic() + 5.0  # helpers outlive the browser briefly
+        while time.monotonic() < deadline:
             try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                return
+            time.sleep(0.05)
 
 
 if __name__ == "__main__":
