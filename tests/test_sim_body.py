@@ -38,6 +38,31 @@ def test_a_body_at_rest_lies_level_at_its_static_sinkage():
     assert res.belly_load[0, -1] == pytest.approx(c.weight, rel=1e-6)
 
 
+def test_a_body_placed_on_rough_ground_settles_onto_it_before_it_moves():
+    # the desert's surface varies by millimetres under the belly: placed level at its static sinkage the
+    # body is buried in places and clear in others; it first comes to rest, tilted, its weight on its belly
+    c = Crawler(M, medium("desert"), SimConfig(body="rigid6"))
+    res = c.simulate(np.tile(np.asarray(M.neutral_rad), (4, 3, 1)), np.random.default_rng(0))
+    start = res.pose[:, 0]
+    assert np.abs(start[:, 3:5]).max() > np.radians(0.3)  # tilted to the ground it lies on
+    sink = c.weight / (c.medium.zeta * c.belly_area)
+    assert np.abs(start[:, 2] + sink).max() > 0.05  # cm: not where it was placed
+    assert np.all(res.residual <= 0.02)
+    # at rest on its belly (and its apex or rim where the ground rises to them), the fins unloaded
+    np.testing.assert_allclose(res.belly_load[:, 0] + res.hull_force[:, 0, 2], c.weight, rtol=1e-2)
+    assert np.abs(res.fin_force[:, 0]).max() < 1e-2 * c.weight
+    np.testing.assert_allclose(res.pose[:, -1, 2:5], start[:, 2:5], atol=2e-3)  # and stays there (cm, rad)
+
+
+def test_random_desert_gaits_find_their_balance():
+    # the benchmark's random gaits (benchmarks/results.md, "The body in the ground": 197 of 200 valid); the
+    # bodies these would lose are lifted onto their fins or tipped onto an edge, and must fall back
+    from benchmarks.sim import trajectories
+
+    out = make("sim:desert", body="rigid6").rollout(trajectories(24, seed=7, scale=0.3), np.random.default_rng(0))
+    assert out.valid.sum() >= 23
+
+
 def test_fins_that_lift_the_front_pitch_the_body_onto_its_rear_edge():
     q = press_down()
     rigid = make("sim:desert", body="rigid6", **STIFF)
@@ -141,7 +166,7 @@ def test_the_body_and_its_options_are_checked():
         make("sim:poppy", body="tank")
     with pytest.raises(ValueError, match=r"fin_force_scale = -1: must be a number in \[0.001, 1000\]"):
         make("sim:poppy", fin_force_scale=-1)
-    assert make("sim:poppy", body="rigid6").version == "3" and make("sim:poppy").version == "2"
+    assert make("sim:poppy", body="rigid6").version == "4" and make("sim:poppy").version == "2"
 
 
 def test_the_servo_draws_its_datasheet_currents_at_stall_and_at_no_load():

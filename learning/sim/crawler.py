@@ -41,8 +41,8 @@ from learning.sim.morphology import JOINTS, Morphology
 from learning.protocol import command_path
 
 SIM_VERSION = "2"  # the default body's physics: a run records it, and results of different versions are not mixed
-BODIES = ("rigid6", "planar")  # rigid6: six degrees of freedom (model 3); planar: model 2's body
-VERSIONS = {"rigid6": "3", "planar": "2"}  # the model version each body gives
+BODIES = ("rigid6", "planar")  # rigid6: six degrees of freedom (model 4); planar: model 2's body
+VERSIONS = {"rigid6": "4", "planar": "2"}  # the model version each body gives (rigid6 settles since "4")
 G = 9.81  # m/s^2
 SAND_MARGIN = 5.0  # elements higher than 5 static sinkages above the surface are left out of the balance
 BELLY_SMOOTH = 0.2  # the belly's support is rounded over +-0.2 static sinkages where it lifts off
@@ -58,7 +58,7 @@ class SimConfig:
     hull_grid: tuple[int, int] = (4, 3)  # the rigid body's belly elements (depth linear over each, integrated exactly)
     apex_grid: tuple[int, int] = (2, 3)  # along the flap, across it
     rim_cm: float = 6.0  # the rigid body's rim is cut into elements at most this long (its edges are straight)
-    body: str = "planar"  # planar (model 2) | rigid6 (six degrees of freedom, model 3)
+    body: str = "planar"  # planar (model 2) | rigid6 (six degrees of freedom, model 4)
     fin_force_scale: float = 1.0  # a diagnostic: the medium's force on the fins alone times this
     modes: int = 1  # bending modes per fin (0: rigid fins)
     servo: bool = True  # the servo model (False: joints follow their commands)

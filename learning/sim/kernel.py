@@ -61,9 +61,13 @@ B_X, B_Y, B_SHARE, B_Z, B_KA, B_KC, B_SURF, B_W1, B_W2 = 0, 1, 2, 3, 4, 5, 6, 7,
 N_BELLY = 9
 JOINT_SCALE = 1e-2  # rad: the smallest unit of the joint increments (and their residuals)
 CONTINUATION_ITERS = 8  # Newton iterations per stage of the regulariser continuation
+RELAX_ITERS = 400  # pseudo-time steps of the overdamped relaxation where Newton found no balance
 LM_ITERS = 200  # Levenberg-Marquardt iterations where Newton found no balance
 LOAD_STAGES = 4  # stages of the continuation in the fins' load
 MAX_STEP = 8.0  # a Newton step moves no unknown by more than this many units
+LIFT_SHARE = 0.3  # the rigid body's height in units of this share of the fins' largest motion in the sub-step
+N_STARTS = 4  # Newton's starts: the guess, the cold guess, the anchored one, the guess fallen level
+SETTLE_PASSES = 6  # balances with the joints held that bring the rigid body to rest before it moves
 MAX_TILT = 1.2  # rad: the body's roll and pitch are sought within +-69 deg
 MAX_LOAD = 3.0  # a servo's load is sought within +-3 stall torques (beyond 1 it is back-driven)
 N_COL = C_G + 3 * (2 + MAX_MODES)
@@ -612,6 +616,8 @@ def residual(X, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, soften, want_ja
             continue
         fs = par[P_FIN_SCALE] if side >= 0 else 1.0
         k *= fs
+        if k <= 0.0:  # the fins unloaded (settling)
+            continue
         element_force(dx, dy, dz, el[i, C_E2], el[i, C_E2 + 1], el[i, C_AB], el[i, C_AB + 1], el[i, C_AB + 2],
                       el[i, C_AB + 3], el[i, C_AB + 4], el[i, C_AB + 5], alpha1, k, eps, f, jf, want_jac)
         if side == RIM:  # the leading-surface rule on the hull's rim (e2 its outward normal)
@@ -940,6 +946,63 @@ def levenberg(x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par,
 
 
 @njit(cache=True, error_model="numpy")
+def relax(x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, iters, work, J, Jt, M, jf, dF):
+    """Pseudo-transient continuation (Kelley & Keyes, SIAM J. Numer. Anal. 35, 1998) on the scaled
+    unknowns x (nu,), in place: implicit steps of the overdamped motion in which every unknown moves
+    along its own imbalance (the body and the fins' modes along the net force, the servos' loads
+    against their torque excess), (J + S / dtau) dx = -r with S = -1 on those rows and +1 on the
+    joints', dtau growing as the residual falls (switched evolution relaxation), so that far from a
+    balance the body goes where the forces push it (a lifted body falls, a tipped one rolls back) and
+    near it the steps become Newton's. Each unknown clamped to [lo, hi]. Returns (max-norm of the
+    residual, iterations). work (7, >= nu), J, Jt (nu, nu), M (nu, nu + 1), jf, dF are scratch."""
+    X, r, rt, step, f, cols = work[0], work[1], work[2], work[3], work[4], work[5]
+    for j in range(nu):
+        X[j] = x[j] * scale[j]
+    residual(X, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, 1.0, True, r, J, f, jf, dF, cols)
+    for i in range(nu):
+        for j in range(nu):
+            J[i, j] *= scale[j]
+    n0 = _norm(r, nu)
+    tol = par[P_TOL]
+    shift = 0.0  # 1 / dtau: the first step as stiff as the stiffest unknown
+    for i in range(nu):
+        shift = max(shift, abs(J[i, i]))
+    k = 0
+    while k < iters and n0 > tol:
+        k += 1
+        for i in range(nu):
+            rt[i] = -r[i]
+            sgn = 1.0 if J0 <= i < M0 else -1.0
+            Jt[i, i] = J[i, i]
+            J[i, i] += sgn * shift
+        ok = solve_dense(J, rt, step, nu, M)
+        for i in range(nu):
+            J[i, i] = Jt[i, i]
+        if not ok:
+            shift = 4.0 * shift + 1e-12
+            continue
+        big = 0.0
+        for i in range(nu):
+            big = max(big, abs(step[i]))
+        t = min(1.0, MAX_STEP / big) if big > 0.0 else 1.0
+        for i in range(nu):
+            X[i] = min(max(x[i] + t * step[i], lo[i]), hi[i]) * scale[i]
+        residual(X, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, 1.0, True, rt, Jt, f, jf, dF, cols)
+        n1 = _norm(rt, nu)
+        if not np.isfinite(n1) or n1 > 4.0 * n0:  # too bold: a smaller pseudo-time step
+            shift = 4.0 * shift + 1e-12
+            continue
+        for i in range(nu):
+            x[i] = X[i] / scale[i]
+            r[i] = rt[i]
+            for j in range(nu):
+                J[i, j] = Jt[i, j] * scale[j]
+        shift *= min(n1 / n0, 2.0)  # switched evolution relaxation: dtau ~ 1 / residual
+        n0 = n1
+    return n0, k
+
+
+@njit(cache=True, error_model="numpy")
 def anchored(el, ne, par, scale, out):
     """Into out[:3] (scaled): the body's planar increment that moves the immersed fin elements least
     through the ground (least squares weighted by their zeta area), as if the fins were anchored: where
@@ -1043,8 +1106,10 @@ def _rank(starts, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, scale, work, 
 @njit(cache=True, error_model="numpy")
 def solve_substep(guess, cold, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, iters, X_out,
                   work, J, Jt, M, jf, dF):
-    """The sub-step's unknowns into X_out (nu,) by Newton from three starts, best merit first: the
-    guess, the cold guess and the anchored one (the body moving as if the fins were anchored); if none
+    """The sub-step's unknowns into X_out (nu,) by Newton from four starts, best merit first: the
+    guess, the cold guess, the anchored one (the body moving as if the fins were anchored) and the guess
+    with the body fallen back level onto its belly (its planar motion and the servos' loads as
+    guessed); if none
     converges, by continuation in the fins' load (from the body at rest, the fins' force raised in
     LOAD_STAGES stages); then by Levenberg-Marquardt from each start; then by Newton with the body's height first settled
     to the vertical balance (the fins can lift the body off its belly between two sub-steps); then by
@@ -1053,20 +1118,34 @@ def solve_substep(guess, cold, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0,
     decides what that means. Returns (residual norm, iterations)."""
     x = work[6]
     tol = par[P_TOL]
-    starts = np.empty((3, nu))
-    merit = np.empty(3)
+    starts = np.empty((N_STARTS, nu))
+    merit = np.empty(N_STARTS)
     for j in range(nu):
         starts[0, j] = guess[j]
         starts[1, j] = cold[j]
         starts[2, j] = cold[j]
+        starts[3, j] = cold[j] if 3 <= j < NB else guess[j]
     anchored(el, ne, par, scale, starts[2])
-    for k in range(3):
+    rigid = par[P_BODY] > 0.5
+    if not rigid:  # model 2 keeps its three starts
+        starts = starts[:3]
+        merit = merit[:3]
+    for k in range(starts.shape[0]):
         for j in range(nu):
             starts[k, j] = min(max(starts[k, j], lo[j]), hi[j])
     order = _rank(starts, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, scale, work, J, jf, dF, merit)
     n, total = _newton_from(starts, order, x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, iters,
                             work, J, Jt, M, jf, dF)
     best_n = _keep(x, n, X_out, np.inf, nu)  # X_out holds the closest iterate (scaled) until the end
+    for k in order:  # the overdamped motion toward the balance from each start in turn
+        if n <= tol or not rigid:
+            break
+        for j in range(nu):
+            x[j] = starts[k, j]
+        n, kk = relax(x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, RELAX_ITERS, work, J, Jt,
+                      M, jf, dF)
+        total += kk
+        best_n = _keep(x, n, X_out, best_n, nu)
     if n > tol:  # continuation in the fins' load: from the body resting on the ground, the fins' force
         # on it raised in stages, each stage's balance the next one's start
         full = par[P_FIN_SCALE]
@@ -1324,7 +1403,7 @@ def assemble(h, qm, dq_pred, a, m, pose_mid, att, uh_last, par, geo, fin_loc, fi
 @njit(cache=True, error_model="numpy")
 def unknowns(nu, dmax, pull, top_max, dq_pred, servo, belly_k, uh_last, att, par, scale, scale_r, lo, hi, cold):
     """Units of the unknowns and residuals, bounds (scaled) and the cold guess of one sub-step: the
-    body at rest at its static sinkage, the joints at their predicted increments, the fins as they were.
+    body at rest, level at its static sinkage, the joints at their predicted increments, the fins as they were.
     The height's root is bracketed: above top_max nothing touches the sand; below the returned bound
     the belly carries more than the weight plus any downward pull of the elements. Roll and pitch stay
     within +-MAX_TILT. With the servo model the joints' unknowns are their loads, cold at zero (an
@@ -1336,6 +1415,8 @@ def unknowns(nu, dmax, pull, top_max, dq_pred, servo, belly_k, uh_last, att, par
     scale[1] = D
     scale[2] = D / par[P_LENGTH]
     scale[3] = max(sink, abs(uh_last), 1e-3)  # where the fins lift the body, as high as it was
+    if rigid:  # the fins lift the rigid body by up to as much as they move in the sub-step
+        scale[3] = max(scale[3], LIFT_SHARE * D)
     # a tilt that moves the body's ends by as much as its height or its fins' motion
     tilt = 4.0 * max(scale[3], D) / par[P_LENGTH]
     scale[4] = tilt if rigid else 1.0
@@ -1373,6 +1454,9 @@ def unknowns(nu, dmax, pull, top_max, dq_pred, servo, belly_k, uh_last, att, par
     lo[3] /= scale[3]
     hi[3] = top_max / scale[3]
     cold[3] = -sink / scale[3]
+    if rigid:  # at rest is level: a body lifted onto its fins or tipped onto an edge falls back onto its belly
+        cold[4] = -att[0] / scale[4]
+        cold[5] = -att[1] / scale[5]
     for j in range(4):
         cold[J0 + j] = 0.0 if servo else dq_pred[j] / scale[J0 + j]
 
@@ -1448,6 +1532,63 @@ def belly_at(X, belly, par, out):
         bn = math.sqrt(bx * bx + by * by + eps * eps)
         out[1] -= par[P_MU] * belly[p, B_SHARE] * N * bx / bn
         out[2] -= par[P_MU] * belly[p, B_SHARE] * N * by / bn
+
+
+@njit(cache=True, error_model="numpy")
+def settle(h, q, a, m, nu, att, par, parh, geo, fin_loc, fin_area, fin_size, fin_psi, fin_dpsi, hull, belly0, bel,
+           hetero, zeta_field, surf_field, committed, stirred_at, el, scratch, servo, iters, X, work, J, Jt, M, jf, dF,
+           guess, cold, scale, scale_r, lo, hi, cmd_err, dq_pred, Ratt):
+    """The rigid body placed at its static sinkage with its joints at their starting angles, come to
+    rest on its belly and hull: on a rough surface its belly is first buried in some places and clear
+    of it in others, and its weight acts off the belly's centroid. The fins are set down unloaded (in
+    RFT a fin that has not moved carries nothing). Balances with the joints held are repeated from the
+    last one's pose until the height and the attitude no longer change; the height's unit is the
+    spread of the surface under the belly, the distance it may have to rise or fall. att (2) is
+    updated in place; returns (height, residual norm)."""
+    uh_last = -par[P_SINK]
+    n = 0.0
+    parh[P_FIN_SCALE] = 0.0
+    for j in range(4):
+        cmd_err[j] = 0.0
+        dq_pred[j] = 0.0
+    zero = np.zeros(3)
+    for _ in range(SETTLE_PASSES):
+        attitude(att[0], att[1], Ratt)
+        for i in range(3):
+            parh[P_COM_L + i] = Ratt[i, 0] * par[P_COM] + Ratt[i, 1] * par[P_COM + 1] + Ratt[i, 2] * par[P_COM + 2]
+        parh[P_COS_PITCH] = math.cos(att[1])
+        parh[P_SIN_PITCH] = math.sin(att[1])
+        parh[P_UH_LAST] = uh_last
+        ne, dmax, pull, top_max = assemble(h, q, dq_pred, a, m, zero, att, uh_last, parh, geo, fin_loc, fin_area,
+                                           fin_size, fin_psi, fin_dpsi, hull, belly0, bel, hetero, zeta_field,
+                                           surf_field, False, committed, stirred_at, 0, el, scratch)
+        unknowns(nu, dmax, pull, top_max, dq_pred, servo, par[P_BELLY_K], uh_last, att, parh, scale, scale_r, lo, hi,
+                 cold)
+        spread = 0.0
+        for p in range(bel.shape[0]):
+            for p2 in range(bel.shape[0]):
+                spread = max(spread, bel[p, B_SURF] - bel[p2, B_SURF])
+        if spread <= 0.0:  # a flat ground: the body rests where it was placed
+            break
+        if spread > scale[3]:
+            f = scale[3] / spread
+            lo[3] *= f
+            hi[3] *= f
+            cold[3] *= f
+            scale[3] = spread
+        for j in range(nu):
+            guess[j] = cold[j]
+        guess[3] = uh_last / scale[3]
+        n, _ = solve_substep(guess, cold, scale, lo, hi, nu, m, el, ne, bel, cmd_err, np.zeros(2 * m), scale_r, parh,
+                             iters, X, work, J, Jt, M, jf, dF)
+        att[0] += X[4]
+        att[1] += X[5]
+        moved = abs(X[3] - uh_last) + (abs(X[4]) + abs(X[5])) * par[P_LENGTH]
+        uh_last = X[3]
+        if moved < 1e-6 * par[P_LENGTH]:
+            break
+    parh[P_FIN_SCALE] = par[P_FIN_SCALE]
+    return uh_last, n
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
@@ -1527,6 +1668,15 @@ def march(cmd, flags, par, geo, fin_loc, fin_area, fin_size, fin_psi, fin_dpsi, 
         x, y, psi = 0.0, 0.0, 0.0
         ux_last, uy_last, up_last = 0.0, 0.0, 0.0
         uh_last = -sink
+        if rigid:  # placed on the ground, the body comes to rest before its first command
+            uh_last, _ = settle(h, q, a, m, nu, att, par, parh, geo, fin_loc, fin_area, fin_size, fin_psi, fin_dpsi,
+                                hull, belly0, bel, hetero, zeta_field, surf_field, committed, stirred_at, el, scratch,
+                                servo, flags[F_ITERS], X, work, J, Jt, M, jf, dF, guess, cold, scale, scale_r, lo, hi,
+                                cmd_err, dq_pred, Ratt)
+            for j in range(nu):
+                X[j] = 0.0
+            pose_out[h, 0, 3] = att[0]
+            pose_out[h, 0, 4] = att[1]
         pose_out[h, 0, 2] = uh_last
         # a hand reset leaves the ground the previous strokes loosened: stir it along the first steps'
         # commanded path with the body at rest at its static sinkage
@@ -1586,9 +1736,10 @@ def march(cmd, flags, par, geo, fin_loc, fin_area, fin_size, fin_psi, fin_dpsi, 
                 parh[P_BELLY_K] = belly_k
                 unknowns(nu, dmax, pull, top_max, dq_pred, servo, belly_k, uh_last, att, parh, scale, scale_r, lo, hi,
                          cold)
-                if b == 0:
+                if b == 0:  # at rest where it was placed (or settled)
                     for j in range(nu):
                         guess[j] = cold[j]
+                    guess[3] = uh_last / scale[3]
                 else:  # the body relative to the fins' motion as in the last sub-step, the servos' loads
                     # as they were, the rest as predicted
                     for j in range(3):
