@@ -19,6 +19,8 @@ from learning.sim.kinematics import SIDES, arm_points, fin_points
 from learning.sim.morphology import Morphology
 
 MM_TO_CM = 0.1
+MAX_FRAMES = 120  # frames of an animation at most: the sub-steps sampled evenly, the first and last kept
+HEADING_CM = 4.0  # length of the heading arrows
 
 
 @dataclass(frozen=True)
@@ -75,17 +77,35 @@ def _points(xy: np.ndarray) -> str:
     return " ".join(f"{x:.2f},{-y:.2f}" for x, y in xy)  # SVG y points down
 
 
+def frame_indices(n: int, most: int = MAX_FRAMES) -> np.ndarray:
+    """At most `most` of n frames, evenly spread, the first and the last among them."""
+    return np.unique(np.round(np.linspace(0, n - 1, min(n, most))).astype(int))
+
+
+def _arrow(pose: np.ndarray, colour: str) -> str:
+    """A heading arrow from the body's position along its yaw (x forward, y left)."""
+    x, y, yaw = pose
+    tip = (x + HEADING_CM * np.cos(yaw), y + HEADING_CM * np.sin(yaw))
+    return (
+        f'<line x1="{x:.2f}" y1="{-y:.2f}" x2="{tip[0]:.2f}" y2="{-tip[1]:.2f}" stroke="{colour}" '
+        f'stroke-width="0.35" marker-end="url(#head)"/>'
+    )
+
+
 def crawl_svg(m: Morphology, crawl: Crawl, title: str, colour: str = "#1f77b4") -> str:
-    """The animation: the trail of the body, the plate and both fins at every sub-step, looping."""
-    (left_arm, left), (right_arm, right) = limbs(m, crawl.q)
+    """The animation: the trail of the body, the plate and both fins, looping over at most MAX_FRAMES
+    frames; a circle where the body starts, a square where it ends, and its heading at both."""
+    keep = frame_indices(len(crawl.path))
+    (left_arm, left), (right_arm, right) = limbs(m, crawl.q[keep])
     belly, apex = plate_outlines(m)
     frames = []
-    for f, pose in enumerate(crawl.path):
+    for f, pose in enumerate(crawl.path[keep]):
         frames.append(
             [_place(belly, pose), _place(apex, pose)]
             + [_place(part[f, :, :2], pose) for part in (left_arm, right_arm, left, right)]
         )
-    allpts = np.vstack([p for frame in frames for p in frame])
+    tips = [p[:2] + HEADING_CM * np.array([np.cos(p[2]), np.sin(p[2])]) for p in (crawl.path[0], crawl.path[-1])]
+    allpts = np.vstack([p for frame in frames for p in frame] + [np.array(tips)])
     lo, hi = allpts.min(axis=0) - 3.0, allpts.max(axis=0) + 3.0
     box = f"{lo[0]:.1f} {-hi[1]:.1f} {hi[0] - lo[0]:.1f} {hi[1] - lo[1] + 4:.1f}"
     dur = f"{max(crawl.seconds, 0.5):.2f}s"
@@ -100,6 +120,19 @@ def crawl_svg(m: Morphology, crawl: Crawl, title: str, colour: str = "#1f77b4") 
 
     trail = _points(crawl.path[:, :2])
     bar_y = -lo[1] + 2.5
+    (x0, y0), (x1, y1) = crawl.path[0, :2], crawl.path[-1, :2]
+    marks = (
+        '<defs><marker id="head" viewBox="0 0 6 6" refX="5" refY="3" markerWidth="4" markerHeight="4" '
+        'orient="auto"><path d="M0,0 L6,3 L0,6 Z" fill="#222"/></marker></defs>'
+        f'<circle cx="{x0:.2f}" cy="{-y0:.2f}" r="0.7" fill="#fff" stroke="#222" stroke-width="0.25"/>'
+        f'<rect x="{x1 - 0.6:.2f}" y="{-y1 - 0.6:.2f}" width="1.2" height="1.2" fill="#222"/>'
+        + _arrow(crawl.path[0], "#222")
+        + _arrow(crawl.path[-1], "#222")
+        + f'<text x="{x0:.2f}" y="{-y0 + 2.2:.2f}" font-size="1.4" font-family="sans-serif" '
+        f'text-anchor="middle">start</text>'
+        f'<text x="{x1:.2f}" y="{-y1 + 2.2:.2f}" font-size="1.4" font-family="sans-serif" '
+        f'text-anchor="middle">end</text>'
+    )
     return (
         f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="{box}" width="640" '
         f'height="{640 * (hi[1] - lo[1] + 4) / (hi[0] - lo[0]):.0f}">'
@@ -110,7 +143,9 @@ def crawl_svg(m: Morphology, crawl: Crawl, title: str, colour: str = "#1f77b4") 
         + shape(1, colour, 0.2)
         + "".join(shape(i, "#444", 1.0, 0.5, "polyline") for i in (2, 3))
         + "".join(shape(i, colour, 0.9, 0.45) for i in (4, 5))
+        + marks
         + f'<line x1="{lo[0] + 1:.1f}" y1="{bar_y:.1f}" x2="{lo[0] + 6:.1f}" y2="{bar_y:.1f}" stroke="#000" '
         f'stroke-width="0.3"/><text x="{lo[0] + 6.5:.1f}" y="{bar_y + 0.5:.1f}" font-size="1.6" '
-        f'font-family="sans-serif">5 cm · {crawl.reward_cm:+.1f} cm in {crawl.seconds:.1f} s</text></svg>'
+        f'font-family="sans-serif">5 cm · {crawl.reward_cm:+.1f} cm in {crawl.seconds:.1f} s · '
+        f"○ start, ■ end, → heading</text></svg>"
     )

@@ -26,6 +26,8 @@ from learning.protocol import JOINTS  # noqa: E402
 STYLES = ("-", "--", ":", "-.")
 MARKERS = ("o", "s", "^", "D", "v", "P")
 CI_LEVEL = 0.95
+BAND_FROM = 4  # sessions from which a group is drawn as its mean and CI band; fewer are drawn one by one
+THIN = {"lw": 0.7, "alpha": 0.45}  # one session's line under its group's mean
 
 
 def colours(c: Comparison) -> dict[str, str]:
@@ -33,16 +35,38 @@ def colours(c: Comparison) -> dict[str, str]:
     return {tag: f"C{i % 10}" for i, tag in enumerate(c.designs)}
 
 
+def env_styles(c: Comparison) -> dict[str, str]:
+    """One line style per medium (environment), in the order the groups name them."""
+    envs = list(dict.fromkeys(g.env for g in c.groups))
+    return {env: STYLES[i % len(STYLES)] for i, env in enumerate(envs)}
+
+
 def styles(c: Comparison) -> dict[int, tuple[str, str]]:
-    """Line style and marker per group, one per configuration (the environment aside, which each plot
-    shows apart): groups with the same settings look alike, whatever their design."""
+    """Line style and marker per group: the line style names the medium it learned in, the marker the
+    rest of its configuration (algorithm, config, budget). With the colour per design every group of a
+    comparison (design x medium x configuration) looks different from every other."""
+    by_env = env_styles(c)
     kinds: dict[str, int] = {}
     out = {}
     for i, g in enumerate(c.groups):
         key = json.dumps({k: v for k, v in g.settings().items() if k != "env"}, sort_keys=True)
         n = kinds.setdefault(key, len(kinds))
-        out[i] = (STYLES[n % len(STYLES)], MARKERS[n % len(MARKERS)])
+        out[i] = (by_env[g.env], MARKERS[n % len(MARKERS)])
     return out
+
+
+def legend_outside(fig, axes=None, ncol: int | None = None) -> None:
+    """One legend for the whole figure, below the panels (never over the data): every labelled line of
+    `axes` (all of the figure's) once."""
+    handles, labels = [], []
+    for ax in axes if axes is not None else fig.axes:
+        for h, label in zip(*ax.get_legend_handles_labels()):
+            if label not in labels:
+                handles.append(h)
+                labels.append(label)
+    if handles:
+        cols = ncol or min(3, len(labels))
+        fig.legend(handles, labels, loc="outside lower center", ncol=cols, fontsize=8, frameon=False)
 
 
 def mean_ci(m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -105,32 +129,44 @@ def png_bytes(fig) -> bytes:
 def _band(
     ax, x, m: np.ndarray, colour: str, style: str, marker: str, label: str | None, floor: float = -np.inf
 ) -> None:
-    """The mean line and its confidence band (cut at `floor` for quantities that cannot go below it)."""
+    """The mean line; under it the confidence band with BAND_FROM sessions or more (cut at `floor` for
+    quantities that cannot go below it), or each session as a thin line with fewer (a t-interval of two
+    sessions is as wide as it is uninformative)."""
+    m = np.atleast_2d(m)
     mean, half, _ = mean_ci(m)
     ax.plot(x, mean, ls=style, marker=marker, ms=3, color=colour, label=label)
+    sessions = int(np.isfinite(m).any(axis=1).sum())
+    if sessions < BAND_FROM:
+        if sessions > 1:
+            for row in m:
+                ax.plot(x, row, ls=style, color=colour, **THIN)
+        return
     ok = np.isfinite(half)
     if ok.any():
         ax.fill_between(x[ok], np.maximum(mean - half, floor)[ok], (mean + half)[ok], color=colour, alpha=0.15, lw=0)
 
 
+def spread_text(c: Comparison) -> str:
+    """How the plots show the spread over sessions, for their titles."""
+    fewest = min((len(g.runs) for g in c.groups), default=0)
+    if fewest >= BAND_FROM:
+        return f"mean and {CI_LEVEL:.0%} CI over sessions"
+    return f"mean; sessions as thin lines below {BAND_FROM}, {CI_LEVEL:.0%} CI band from {BAND_FROM}"
+
+
 def plot_curves(c: Comparison) -> bytes:
     envs = sorted({g.env for g in c.groups})
     col, sty = colours(c), styles(c)
-    fig, axes = plt.subplots(1, len(envs), figsize=(6.4 * len(envs), 4.3), squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(1, len(envs), figsize=(5.6 * len(envs), 4.6), squeeze=False, layout="constrained")
     for ax, env in zip(axes[0], envs):
         for i, g in enumerate(c.groups):
             if g.env == env:
                 m = g.matrix()
-                _band(
-                    ax, (np.arange(m.shape[1]) + 1) * g.per_iteration, m, col[g.tag], *sty[i], c.label(g, skip=("env",))
-                )
-        ax.set(
-            title=f"learning in {env}: mean and {CI_LEVEL:.0%} CI over sessions",
-            xlabel="rollouts used",
-            ylabel="mean-policy reward (cm)",
-        )
+                _band(ax, (np.arange(m.shape[1]) + 1) * g.per_iteration, m, col[g.tag], *sty[i], c.label(g))
+        ax.set(title=f"learning in {env}", xlabel="rollouts used", ylabel="mean-policy reward (cm)")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+    fig.suptitle(f"learning curves: {spread_text(c)}", fontsize=10)
+    legend_outside(fig)
     return png_bytes(fig)
 
 
@@ -164,7 +200,7 @@ def plot_last(c: Comparison) -> bytes:
                 ax.errorbar(
                     mean,
                     [y],
-                    xerr=None if np.isnan(half[0]) else half,
+                    xerr=None if np.isnan(half[0]) or len(last) < BAND_FROM else half,
                     fmt=sty[i][1],
                     color=col[g.tag],
                     ms=8,
@@ -175,61 +211,75 @@ def plot_last(c: Comparison) -> bytes:
                 )
         ax.set_yticks(range(len(row)), [c.label(g, skip=("env",)) for _, g in reversed(row)], fontsize=8)
         ax.set_ylim(-0.6, len(row) - 0.4)
-        ax.set_title(f"{env}: last iteration, sessions (dots), mean and {CI_LEVEL:.0%} CI", fontsize=9)
+        ax.set_title(
+            f"{env}: last iteration, sessions (dots), mean (ring), {CI_LEVEL:.0%} CI from {BAND_FROM} sessions",
+            fontsize=9,
+        )
         ax.grid(axis="x", alpha=0.3)
     axes[-1, 0].set_xlabel("last-iteration mean-policy reward (cm)")
     return png_bytes(fig)
 
 
 def plot_transfer(c: Comparison) -> bytes | None:
-    rows = [(i, g, env) for i, g in enumerate(c.groups) for env in g.transfer_envs()]
-    if not rows:
+    """One panel per medium executed on: the mean policies learned elsewhere, executed there (line style:
+    the medium learned on), beside the groups learned there (faint), each design in its colour."""
+    targets = sorted({env for g in c.groups for env in g.transfer_envs()})
+    if not targets:
         return None
     col, sty = colours(c), styles(c)
-    fig, ax = plt.subplots(figsize=(7.0, 4.3), layout="constrained")
-    for i, g, env in rows:
-        m = g.transfer_matrix(env)
-        x = (np.arange(m.shape[1]) + 1) * g.per_iteration
-        ax.plot(x, mean_ci(g.matrix())[0], ls=":", color=col[g.tag], alpha=0.7, label=f"{c.label(g)}, learned")
-        _band(ax, x, m, col[g.tag], sty[i][0], sty[i][1], f"{c.label(g)} → {env} (n={len(m)})")
-    ax.set(
-        title=f"transfer: each iteration's mean policy executed elsewhere ({CI_LEVEL:.0%} CI)",
-        xlabel="rollouts used in the learning environment",
-        ylabel="mean-policy reward (cm)",
+    fig, axes = plt.subplots(1, len(targets), figsize=(5.6 * len(targets), 4.6), squeeze=False, layout="constrained")
+    for ax, target in zip(axes[0], targets):
+        for i, g in enumerate(c.groups):
+            if g.env == target:
+                m = g.matrix()
+                x = (np.arange(m.shape[1]) + 1) * g.per_iteration
+                label = f"{name_of(c.designs[g.tag])} learned on {target} itself (n={len(m)})"
+                ax.plot(x, mean_ci(m)[0], ls=sty[i][0], color=col[g.tag], alpha=0.45, lw=1.0, label=label)
+            elif target in g.transfer_envs():
+                m = g.transfer_matrix(target)
+                x = (np.arange(m.shape[1]) + 1) * g.per_iteration
+                label = f"{name_of(c.designs[g.tag])} learned on {g.env} (n={len(m)})"
+                _band(ax, x, m, col[g.tag], sty[i][0], sty[i][1], label)
+        ax.set(
+            title=f"executed on {target}",
+            xlabel="rollouts used in the learning medium",
+            ylabel="mean-policy reward (cm)",
+        )
+        ax.grid(alpha=0.3)
+    fig.suptitle(
+        f"transfer: each iteration's mean policy executed in another medium ({spread_text(c)}); faint: learned there",
+        fontsize=10,
     )
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    legend_outside(fig)
     return png_bytes(fig)
 
 
 def plot_fins(c: Comparison) -> bytes:
+    """Each design's fin outline at one scale (mm), its area, span and aspect ratio under it."""
     col = colours(c)
+    fins = {tag: d.fin_outline() for tag, d in c.designs.items()}
     fig, axes = plt.subplots(
-        1, len(c.designs), figsize=(3.2 * len(c.designs), 2.9), squeeze=False, layout="constrained"
+        1, len(c.designs), figsize=(2.9 * len(c.designs), 3.1), squeeze=False, layout="constrained", sharey=True
     )
     for ax, (tag, d) in zip(axes[0], c.designs.items()):
-        fin = d.fin_outline()
+        fin = fins[tag]
         p = np.vstack([fin.points, fin.points[:1]])
         ax.fill(p[:, 0], p[:, 1], alpha=0.35, color=col[tag])
         ax.plot(p[:, 0], p[:, 1], lw=1.2, color=col[tag])
-        ax.set_aspect("equal")
-        ax.set_title(f"{name_of(d)}\n{tag}", fontsize=8)
-        ax.text(
-            0.02,
-            0.02,
-            f"area {fin.area_mm2 / 100:.1f} cm²\nspan {fin.span_mm:.0f} mm\nAR {fin.aspect_ratio:.2f}",
-            transform=ax.transAxes,
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title(f"{name_of(d)}\n{tag}", fontsize=8, color=col[tag])
+        ax.set_xlabel(
+            f"mm · area {fin.area_mm2 / 100:.1f} cm² · span {fin.span_mm:.0f} mm · AR {fin.aspect_ratio:.2f}",
             fontsize=7,
-            va="bottom",
         )
-        ax.set_xlabel("mm", fontsize=7)
         ax.tick_params(labelsize=6)
+        ax.grid(alpha=0.2)
     return png_bytes(fig)
 
 
 def per_joint_axes(ylabel: str):
     """A figure with one panel per joint, in the joint order."""
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True, layout="constrained")
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True, layout="constrained")
     for j, ax in enumerate(axes.flat):
         ax.set(title=JOINTS[j], ylabel=ylabel)
         ax.grid(alpha=0.3)
@@ -239,8 +289,8 @@ def per_joint_axes(ylabel: str):
 def finish_per_joint(fig, axes, xlabel: str, title: str) -> bytes:
     for ax in axes[1]:
         ax.set_xlabel(xlabel)
-    axes[0, 0].legend(fontsize=7)
     fig.suptitle(title)
+    legend_outside(fig)
     return png_bytes(fig)
 
 
@@ -262,9 +312,14 @@ def plot_gait(c: Comparison) -> bytes | None:
                 ls=sty[i][0],
                 color=col[g.tag],
                 lw=1.5,
-                label=f"{c.label(g)}, best session" if j == 0 else None,
+                label=c.label(g) if j == 0 else None,
             )
-    return finish_per_joint(fig, axes, f"time step (one cycle of {policy.T})", "learned gait: the final mean policy")
+    return finish_per_joint(
+        fig,
+        axes,
+        f"time step (one cycle of {policy.T})",
+        "learned gait: the final mean policy of each group's best session",
+    )
 
 
 def plot_exploration(c: Comparison) -> bytes | None:
@@ -289,6 +344,4 @@ def plot_exploration(c: Comparison) -> bytes | None:
                 c.label(g) if j == 0 else None,
                 floor=0.0,
             )
-    return finish_per_joint(
-        fig, axes, "iteration", f"exploration per joint over iterations (mean and {CI_LEVEL:.0%} CI over sessions)"
-    )
+    return finish_per_joint(fig, axes, "iteration", f"exploration per joint over iterations ({spread_text(c)})")
