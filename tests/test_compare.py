@@ -42,7 +42,7 @@ def test_runs_of_different_budgets_modes_are_different_groups_not_one_average(st
     with Ledger(home) as ledger:
         c = resolve(ledger, [d.tag])
     labels = [c.label(g) for g in c.groups]
-    assert len(set(labels)) == 3 and any("mode=release" in s for s in labels) and any("3x5" in s for s in labels)
+    assert len(set(labels)) == 3 and any("mode=release" in s for s in labels) and any("3 × 5 rollouts" in s for s in labels)
 
 
 def test_only_complete_evaluations_count_once_per_run(study):
@@ -101,7 +101,7 @@ def test_compare_json_names_the_groups_configuration(study):
     assert len(out["groups"]) == 3 and all("config" in g and "rollouts" in g for g in out["groups"])
     with Ledger(home) as ledger:
         md = markdown(resolve(ledger, [d.tag]))
-    assert "mode=consistent" in md and "2x5" in md and "3x5" in md
+    assert "mode=consistent" in md and "2 × 5 rollouts" in md and "3 × 5 rollouts" in md
 
 
 def test_ambiguous_or_unknown_prefix_is_one_line(study):

@@ -1,6 +1,7 @@
 """The form-function loop end to end: learn, runs, eval, compare; kill -9 and resume; two writers;
 Dask; bad input."""
 import json
+import re
 import os
 import signal
 import sqlite3
@@ -44,7 +45,9 @@ def test_design_to_report_end_to_end(home):
     report = home / "cmp" / "index.html"
     cmp = json.loads(run_cli("compare", a, b, "--out", str(report), "--json", home=home, check=True).stdout)
     page = report.read_text()
-    assert "<img" in page and "data:image/png;base64," in page and "http" not in page.split("<body>")[1]
+    assert "http" not in page.split("<body>")[1]
+    srcs = re.findall(r'<img [^>]*src="([^"]+)"', page)  # every image a file in the report's folder
+    assert "learning_curves.png" in srcs and all((report.parent / s).is_file() for s in srcs), srcs
     for png in ("learning_curves.png", "last_iteration.png", "fins.png", "transfer.png"):
         assert (report.parent / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     groups = {(g["design"], g["algo"]): g for g in cmp["groups"]}

@@ -120,7 +120,25 @@ def test_a_run_of_another_model_is_not_resumed_or_evaluated_and_compare_keeps_it
 
 def test_the_learner_is_named_only_when_groups_differ_by_more_than_the_medium():
     c, a, b = study()
-    assert "| learner |" not in outcomes.markdown(c)
+    assert "| learner |" not in outcomes.markdown(c) and "with groups" not in outcomes.markdown(c)
     c.groups[2].algo = "power"
     text = outcomes.markdown(c)
-    assert "| learner |" in text and f"`{b}` | power | 10.00" in text
+    assert "**Fins ranked on sim:poppy with power**" in text and "**Fins ranked on sim:poppy with groups**" in text
+    power = text.split("with power**")[1].split("**")[0]
+    assert f"| 1 | natator (C) `{b}` | 10.00" in power
+
+
+def test_two_budgets_of_one_fin_are_two_rankings_not_two_places_in_one():
+    c, a, b = study()
+    longer = Group(a, "sim:poppy", "groups", {}, 4, 20, SIM_VERSION, [_run(30 + i, v) for i, v in enumerate([5.0, 6.0])])
+    c.groups.append(longer)
+    poppy = outcomes.ranking(c)["sim:poppy"]
+    by_learner = {}
+    for r in poppy:
+        by_learner.setdefault(r["learner"], []).append(r)
+    assert set(by_learner) == {"budget=2 × 21 rollouts", "budget=4 × 21 rollouts"}
+    assert [(r["design"], r["rank"]) for r in by_learner["budget=2 × 21 rollouts"]] == [(b, 1), (a, 2)]
+    assert [(r["design"], r["rank"]) for r in by_learner["budget=4 × 21 rollouts"]] == [(a, 1)]
+    titles = [title for title, _, _ in outcomes.tables(c)]
+    assert "Fins ranked on sim:poppy with budget=2 × 21 rollouts" in titles
+    assert "Fins ranked on sim:poppy with budget=4 × 21 rollouts" in titles

@@ -2,6 +2,7 @@
 decodes), one colour per design, axes that show differences, confidence intervals, the design pictures,
 gait, exploration, synergies and crawl animation, configurations and versions; the demo is bit-identical
 run to run and shows its progress on a terminal."""
+import html
 import io
 import re
 import sqlite3
@@ -14,13 +15,13 @@ from scipy import stats
 
 from chelonia.present import plots, synergies
 from chelonia.present.comparison import Comparison, Group, RunData, resolve
-from chelonia.present.crawl import crawl_svg, limbs, simulate_crawl
+from chelonia.present.crawl import MAX_FRAMES, crawl_svg, frame_indices, limbs, simulate_crawl
 from learning.sim.crawler import SIM_VERSION
 from chelonia.cli.demo_study import run_demo
 from chelonia.design import CrawlerDesign
 from chelonia.store.ledger import Ledger
 from chelonia.cli.progress import RunProgress
-from chelonia.present.report import design_pictures
+from chelonia.present.report import Files, design_pictures
 from chelonia.present.synergies import synergies_of
 from chelonia.model.morphology import morphology_of
 from tests.browser import check_page
@@ -108,7 +109,9 @@ def test_the_page_names_every_run_its_configuration_and_the_software(demo):
     page = open(res["report"]).read()
     for rid in res["runs"]:
         assert rid in page
-    assert "&quot;mode&quot;: &quot;consistent&quot;" in page and "numpy" in page and "matplotlib" in page
+    shown = html.unescape(page)
+    assert '"mode": "consistent"' in shown and "numpy" in page and "matplotlib" in page  # the defaults, once
+    assert shown.count('"mode": "consistent"') == 1 and ">defaults</td>" in page  # each run: its changes
     assert page.count("<animate ") == 0  # the animations are images (data URIs), the page has no markup of its own
     assert "http://" not in page.split("<body>")[1].replace("http://www.w3.org", "")
     assert page.count(f"re-simulated with simulator model {SIM_VERSION}, the model the run was recorded with") == 4
@@ -195,7 +198,15 @@ def test_the_crawl_animation_follows_the_simulated_body_path():
     assert crawl.reward_cm == pytest.approx(crawl.path[-1, 0] - crawl.path[0, 0])
     svg = crawl_svg(m, crawl, "test")
     frames = re.findall(r'values="([^"]+)"', svg)
-    assert len(frames) == 6 and all(f.count(";") == len(crawl.path) - 1 for f in frames)
+    shown = min(len(crawl.path), MAX_FRAMES)
+    assert len(frames) == 6 and all(f.count(";") == shown - 1 for f in frames)
+    kept = frame_indices(1000)  # a long rollout: at most MAX_FRAMES frames, evenly, the first and last among them
+    assert len(kept) == MAX_FRAMES and kept[0] == 0 and kept[-1] == 999 and np.all(np.diff(kept) > 0)
+    # where it starts (a circle at the first pose), where it ends (a square at the last), its heading at both
+    x0, y0 = crawl.path[0, :2]
+    x1, y1 = crawl.path[-1, :2]
+    assert f'<circle cx="{x0:.2f}" cy="{-y0:.2f}"' in svg and f'<rect x="{x1 - 0.6:.2f}" y="{-y1 - 0.6:.2f}"' in svg
+    assert svg.count('marker-end="url(#head)"') == 2 and ">start<" in svg and ">end<" in svg
 
 
 def test_synergies_from_the_posterior_or_an_explicit_form_and_none_otherwise():
@@ -232,13 +243,100 @@ def test_log_axis_ticks_of_the_synergy_plot_are_plain_numbers(monkeypatch):
     assert any(t.startswith("fin $x$") for t in legend), legend
 
 
-def test_a_render_png_in_the_design_folder_is_shown(demo):
+def test_a_render_png_in_the_design_folder_is_shown(demo, tmp_path):
     home, res, _ = demo
     tag = res["tags"]["natator"]
     with Ledger(home) as ledger:
         folder = Path(ledger.design(tag).folder)
         c = resolve(ledger, [tag])
-    assert "fold-render" not in design_pictures(c)
+
+    def alts(out):
+        return [p.alt for d in design_pictures(c, Files(out)) for p in d["pictures"]]
+
+    assert not any("fold-render" in a for a in alts(tmp_path / "a"))
     (folder / "fold-render.png").write_bytes(plots.plot_fins(synthetic([1.0])))
-    assert f'alt="fold-render of {tag}"' in design_pictures(c)
+    assert f"fold-render of {tag}" in alts(tmp_path / "b") and (tmp_path / "b" / "designs" / f"{tag}-fold-render.png").is_file()
     (folder / "fold-render.png").unlink()
+
+
+def test_the_page_is_small_labelled_and_fits_a_1280_px_window(demo):
+    chromium = require_tool("chromium")
+    _, res, _ = demo
+    index = Path(res["report"])
+    folder = sum(p.stat().st_size for p in index.parent.rglob("*") if p.is_file())
+    assert index.stat().st_size < 60_000 and folder < 2_500_000, (index.stat().st_size, folder)
+    page = index.read_text()
+    for raw in ("last_ci95", "last_mean", "transfer_sim:", "_n<", "area_cm2", "2x7"):
+        assert raw not in page, raw
+    for label in ("last iteration (cm), mean ± 95% CI", "executed on sim:desert (cm)", "area (cm²)",
+                  "configuration vs the defaults", "iterations done"):
+        assert label in page, label
+    budgets = set(re.findall(r"<td>(\d+ × \d+ rollouts)</td>", page))
+    assert budgets == {"2 × 7 rollouts"}  # one way of writing a budget, in every table
+    from PIL import Image as PILImage
+
+    shot = check_page(chromium, index, screenshot=True, width=1280)
+    assert shot.errors == [] and PILImage.open(io.BytesIO(shot.screenshot)).width <= 1280  # nothing wider
+
+
+def test_every_group_has_its_own_colour_line_style_and_marker(demo):
+    home, res, _ = demo
+    with Ledger(home) as ledger:
+        c = resolve(ledger, list(res["tags"].values()))
+    col, sty = plots.colours(c), plots.styles(c)
+    looks = [(col[g.tag], *sty[i]) for i, g in enumerate(c.groups)]
+    assert len(c.groups) == 6 and len(set(looks)) == len(looks)
+    a = [i for i, g in enumerate(c.groups) if g.tag == res["tags"]["caretta"]]
+    assert len(a) == 2 and sty[a[0]][0] != sty[a[1]][0]  # one fin in two media: two line styles
+    assert len({plots.env_styles(c)[g.env] for g in c.groups}) == 2
+
+
+def test_fewer_than_four_sessions_are_thin_lines_and_four_a_band(monkeypatch):
+    from matplotlib.collections import PolyCollection
+
+    figs = _figures(monkeypatch)
+    plots.plot_curves(synthetic([26.0, 27.0]))
+    plots.plot_curves(synthetic([26.0, 26.8, 27.5, 28.0]))
+    few, many = (f.axes[0] for f in figs)
+    assert not any(isinstance(p, PolyCollection) for p in few.collections) and len(few.get_lines()) == 1 + 2
+    assert sum(isinstance(p, PolyCollection) for p in many.collections) == 1 and len(many.get_lines()) == 1
+
+
+def test_legends_sit_outside_the_panels(demo, monkeypatch):
+    home, res, _ = demo
+    with Ledger(home) as ledger:
+        c = resolve(ledger, list(res["tags"].values()))
+    figs = _figures(monkeypatch)
+    for plot in (plots.plot_curves, plots.plot_transfer, plots.plot_gait, plots.plot_exploration):
+        plot(c)
+    for fig in figs:
+        assert all(ax.get_legend() is None for ax in fig.axes) and len(fig.legends) == 1
+        labels = [t.get_text() for t in fig.legends[0].get_texts()]
+        assert len(labels) == len(set(labels)) >= 6, labels
+
+
+def test_the_synergy_plot_reads_the_sampling_distribution_not_the_posterior():
+    """In release mode the sampler draws with 1.5 W and tau / 1.5 (learning.groups): the plot shows those."""
+    W = np.arange(12.0).reshape(4, 3)
+    state = {"Omega": {"shape": [4, 3], "data": W.ravel().tolist()},
+             "tau_shape": {"shape": [2], "data": [4.0, 6.0]}, "tau_rate": {"shape": [2], "data": [2.0, 2.0]},
+             "alpha_shape": {"shape": [2, 3], "data": [1.0] * 6}, "alpha_rate": {"shape": [2, 3], "data": [0.5] * 6},
+             "summary": {"W": (1.5 * W).tolist(), "tau": [2.0 / 1.5, 3.0 / 1.5], "alpha": [[2.0] * 3] * 2}}
+    sampled = synergies.sampling_of(state)
+    assert np.allclose(sampled.W, 1.5 * W) and np.allclose(sampled.tau, [2.0 / 1.5, 2.0])
+    no_summary = {k: v for k, v in state.items() if k != "summary"}
+    assert np.allclose(synergies.sampling_of(no_summary).W, W)  # an older state: its posterior, as sampled
+
+
+def test_a_release_mode_learner_state_is_drawn_as_sampled(tmp_path):
+    from learning.algos import make_algorithm
+
+    d = CrawlerDesign()
+    policy = plots.policy_of(d)
+    rng = np.random.default_rng(0)
+    algo = make_algorithm("groups", policy, rng, {"mode": "release", "rollouts": 6})
+    theta = algo.ask(rng)
+    algo.tell(theta, rng.normal(size=len(theta)), np.ones(len(theta), dtype=bool))
+    state = algo.state()
+    W, std = algo.sampling()
+    assert np.allclose(synergies.sampling_of(state).W, W) and np.allclose(W, 1.5 * algo.post.Omega)

@@ -81,7 +81,7 @@ class Group:
         out = {
             "env": self.env,
             "algo": self.algo,
-            "budget": f"{self.iterations}x{self.per_iteration}",
+            "budget": budget_text(self.iterations, self.per_iteration),
             **{f"{self.algo}.{k}": v for k, v in sorted(self.config.items())},
         }
         if self.sim_version:
@@ -103,7 +103,7 @@ class Comparison:
         return [k for k in keys if len({json.dumps(g.settings().get(k), sort_keys=True) for g in self.groups}) > 1]
 
     def distinguishing(self, g: Group, skip: tuple[str, ...] = ()) -> str:
-        """The group's settings that differ between the groups here, e.g. "power · budget=5x21"."""
+        """The group's settings that differ between the groups here, e.g. "power · budget=5 × 21 rollouts"."""
         settings = g.settings()
         return " · ".join(
             f"{k}={settings.get(k, '-')}" if k not in ("env", "algo") else str(settings[k])
@@ -115,6 +115,12 @@ class Comparison:
         """The legend entry: the design's name, the distinguishing settings and the number of sessions."""
         parts = [name_of(self.designs[g.tag]), self.distinguishing(g, skip)]
         return " · ".join(p for p in parts if p) + f" (n={len(g.runs)})"
+
+
+def budget_text(iterations: int, per_iteration: int) -> str:
+    """The one way a budget is written, in tables, legends and summaries: iterations x rollouts per
+    iteration (its samples and one execution of the mean policy), e.g. "10 × 21 rollouts"."""
+    return f"{iterations} × {per_iteration} rollouts"
 
 
 def name_of(d: CrawlerDesign) -> str:

@@ -2,7 +2,9 @@
 
 - the fins ranked on each medium: the last-iteration reward of the sessions learned there, mean and
   95 % confidence interval (Student's t over sessions), and whether a fin's interval overlaps the next
-  one's (then the order between them is not established by these sessions);
+  one's (then the order between them is not established by these sessions); fins are ranked only
+  against fins learned with the same learner (algorithm, config and budget): two budgets of one fin
+  are two rankings, never two places in one;
 - the transfer matrix: for every design and learner configuration that has results in more than one
   environment, the last iteration's mean policy learned on one environment (rows) executed on another
   (columns); the diagonal is the learning environment itself.
@@ -12,13 +14,13 @@ Groups differ in algorithm or configuration only when the study has them; each i
 
 from __future__ import annotations
 
-import html
 import json
 from dataclasses import dataclass
 
 import numpy as np
 
 from chelonia.present.comparison import Comparison, Group, name_of
+from chelonia.present.page import Table, table
 from chelonia.markdown_text import escape as md_escape
 from chelonia.present.plots import CI_LEVEL, mean_ci
 
@@ -69,28 +71,44 @@ def _learner(c: Comparison, g: Group) -> str:
 
 
 def ranking(c: Comparison) -> dict[str, list[dict]]:
-    """env -> the groups learned there, best mean first; `overlaps_next` when the CIs of neighbours meet."""
+    """env -> the groups learned there, in one block per learner (algorithm, config, budget) in the order
+    the groups name them, best mean first within a block, ranked within it; `overlaps_next` when the CIs
+    of neighbours in a block meet."""
     out: dict[str, list[dict]] = {}
     for env in sorted({g.env for g in c.groups}):
-        rows = [
-            {
-                "design": g.tag,
-                "name": name_of(c.designs[g.tag]),
-                "learner": _learner(c, g),
-                "cell": Cell.of(g.last() if len(g.last()) else []),
-            }
-            for g in c.groups
-            if g.env == env
-        ]
-        rows.sort(key=lambda r: -np.inf if r["cell"].mean is None else -r["cell"].mean)
-        for a, b in zip(rows, rows[1:]):
-            ca, cb = a["cell"], b["cell"]
-            a["overlaps_next"] = (
-                None if ca.ci is None or cb.ci is None or cb.mean is None else bool(ca.mean - ca.ci <= cb.mean + cb.ci)
-            )
-        for rank, r in enumerate(rows, 1):
-            r["rank"] = rank
-        out[env] = rows
+        blocks: dict[str, list[dict]] = {}
+        for g in c.groups:
+            if g.env == env:
+                blocks.setdefault(_learner(c, g), []).append(
+                    {
+                        "design": g.tag,
+                        "name": name_of(c.designs[g.tag]),
+                        "learner": _learner(c, g),
+                        "cell": Cell.of(g.last() if len(g.last()) else []),
+                    }
+                )
+        out[env] = []
+        for rows in blocks.values():
+            rows.sort(key=lambda r: -np.inf if r["cell"].mean is None else -r["cell"].mean)
+            for a, b in zip(rows, rows[1:]):
+                ca, cb = a["cell"], b["cell"]
+                a["overlaps_next"] = (
+                    None
+                    if ca.ci is None or cb.ci is None or cb.mean is None
+                    else bool(ca.mean - ca.ci <= cb.mean + cb.ci)
+                )
+            for rank, r in enumerate(rows, 1):
+                r["rank"] = rank
+            out[env] += rows
+    return out
+
+
+def ranking_blocks(c: Comparison) -> list[tuple[str, str, list[dict]]]:
+    """(env, learner, rows) per ranking: one for each medium and learner."""
+    out = []
+    for env, rows in ranking(c).items():
+        for learner in dict.fromkeys(r["learner"] for r in rows):
+            out.append((env, learner, [r for r in rows if r["learner"] == learner]))
     return out
 
 
@@ -151,6 +169,10 @@ def _with_learner(c: Comparison) -> bool:
     return any(_learner(c, g) for g in c.groups)
 
 
+def _ranking_title(env: str, learner: str) -> str:
+    return f"Fins ranked on {env}" + (f" with {learner}" if learner else "")
+
+
 def markdown(c: Comparison) -> str:
     """Both tables in markdown, with what they mean in one line each."""
     ci = f"{CI_LEVEL:.0%} CI"
@@ -160,21 +182,17 @@ def markdown(c: Comparison) -> str:
         return f" {md_escape(r['learner']) or '-'} |" if named else ""
 
     out = []
-    for env, rows in ranking(c).items():
-        if not rows:
-            continue
+    for env, learned, rows in ranking_blocks(c):
         out += [
-            f"**Fins ranked on {env}** — last-iteration mean-policy reward (cm), mean ± {ci} over sessions; "
-            "'≈ next' where the intervals of neighbours overlap",
+            f"**{md_escape(_ranking_title(env, learned))}** — last-iteration mean-policy reward (cm), mean ± {ci} "
+            "over sessions; '≈ next' where the intervals of neighbours overlap",
             "",
-            "| rank | design |" + (" learner |" if named else "") + " reward (cm) | |",
-            "|---:|---|" + ("---|" if named else "") + "---:|---|",
+            "| rank | design | reward (cm) | |",
+            "|---:|---|---:|---|",
         ]
         for r in rows:
             tie = "≈ next" if r.get("overlaps_next") else ""
-            out.append(
-                f"| {r['rank']} | {md_escape(r['name'])} `{r['design']}` |{learner(r)} {r['cell'].text()} | {tie} |"
-            )
+            out.append(f"| {r['rank']} | {md_escape(r['name'])} `{r['design']}` | {r['cell'].text()} | {tie} |")
         out.append("")
     envs, rows = transfer(c)
     if rows:
@@ -196,42 +214,41 @@ def markdown(c: Comparison) -> str:
     return "\n".join(out)
 
 
-def html_tables(c: Comparison) -> str:
-    """Both tables as HTML."""
+def tables(c: Comparison) -> list[tuple[str, str, Table]]:
+    """Both tables for a page: (title, caption, table) each."""
     ci = f"{CI_LEVEL:.0%} CI"
     named = _with_learner(c)
-    th_learner = "<th>learner</th>" if named else ""
-
-    def td_learner(r: dict) -> str:
-        return f"<td>{html.escape(r['learner'] or '-')}</td>" if named else ""
-
     parts = []
-    for env, rows in ranking(c).items():
-        body = "".join(
-            f"<tr><td>{r['rank']}</td><td>{html.escape(r['name'])} <code>{r['design']}</code></td>"
-            f"{td_learner(r)}<td>{html.escape(r['cell'].text())}</td>"
-            f"<td>{'≈ next' if r.get('overlaps_next') else ''}</td></tr>"
-            for r in rows
-        )
+    for env, learned, rows in ranking_blocks(c):
+        t = table(("rank", "num"), "design", ("reward (cm)", "num"), "")
+        for r in rows:
+            t.add(r["rank"], f"{r['name']} {r['design']}", r["cell"].text(), "≈ next" if r.get("overlaps_next") else "")
         parts.append(
-            f"<h3>Fins ranked on {html.escape(env)}</h3><p>Last-iteration mean-policy reward (cm), mean ± "
-            f"{ci} over sessions; ≈ next where neighbouring intervals overlap.</p><table><thead><tr>"
-            f"<th>rank</th><th>design</th>{th_learner}<th>reward (cm)</th><th></th></tr></thead>"
-            f"<tbody>{body}</tbody></table>"
+            (
+                _ranking_title(env, learned),
+                f"Last-iteration mean-policy reward (cm), mean ± {ci} over sessions; ≈ next where neighbouring "
+                "intervals overlap.",
+                t,
+            )
         )
     envs, rows = transfer(c)
     if rows:
-        head = "".join(f"<th>on {html.escape(e)}</th>" for e in envs)
-        body = "".join(
-            f"<tr><td>{html.escape(r['name'])} <code>{r['design']}</code></td>"
-            f"{td_learner(r)}<td>{html.escape(r['learned_on'])}</td>"
-            + "".join(f"<td>{html.escape(r['cells'][e].text()) if e in r['cells'] else '-'}</td>" for e in envs)
-            + "</tr>"
-            for r in rows
+        t = table(
+            "design", *(["learner"] if named else []), "learned on", *((f"executed on {e} (cm)", "num") for e in envs)
         )
+        for r in rows:
+            t.add(
+                f"{r['name']} {r['design']}",
+                *([r["learner"] or "-"] if named else []),
+                r["learned_on"],
+                *(r["cells"][e].text() if e in r["cells"] else "-" for e in envs),
+            )
         parts.append(
-            f"<h3>Transfer matrix</h3><p>Learned on (row) × executed on (column): the last iteration's mean "
-            f"policy, reward (cm), mean ± {ci} over sessions.</p><table><thead><tr><th>design</th>"
-            f"{th_learner}<th>learned on</th>{head}</tr></thead><tbody>{body}</tbody></table>"
+            (
+                "Transfer matrix",
+                f"Learned on (row) × executed on (column): the last iteration's mean policy, reward (cm), mean ± "
+                f"{ci} over sessions.",
+                t,
+            )
         )
-    return "".join(parts)
+    return parts

@@ -1,14 +1,13 @@
-"""The comparison report: one self-contained HTML page (inline images, no script, no network), the PNG
-plots beside it, and a markdown summary for the terminal."""
+"""The comparison report: an HTML page (templates/report.html; no script, no network) with its images as
+files beside it (the plots as palette PNGs, the design sheets and crawl animations as SVGs), and a
+markdown summary for the terminal. The folder is the report: it opens from a disk or a web server."""
 
 from __future__ import annotations
 
-import base64
 import hashlib
-import html
 import json
-import os
 import platform
+import re
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -18,7 +17,8 @@ from matplotlib.colors import to_hex
 
 from chelonia.version import __version__
 from chelonia.present import outcomes
-from chelonia.present.comparison import Comparison, name_of
+from chelonia.present.comparison import Comparison, Group, budget_text, name_of
+from chelonia.present.page import Image, Table, compact_png, compact_svg, render, svg_size, table, write_atomic
 from chelonia.jobs.loop import model_version
 from chelonia.present.crawl import crawl_svg, simulate_crawl
 from chelonia.markdown_text import escape as md_escape
@@ -38,6 +38,8 @@ from chelonia.present.plots import (
 )
 from chelonia.present.synergies import plot_synergies
 from chelonia.model.morphology import morphology_of
+from laminate.svg import LEGEND_SIZE
+from learning.algos import changed_options, full_config
 
 PACKAGES = (
     "numpy",
@@ -51,8 +53,10 @@ PACKAGES = (
     "matplotlib",
     "rich",
     "typer",
+    "jinja2",
+    "pillow",
 )
-MIME = {".png": "image/png", ".svg": "image/svg+xml"}
+RENDER_WIDTH = 640  # px: a design folder's render PNG as the page shows it
 
 
 def design_rows(c: Comparison) -> list[dict[str, Any]]:
@@ -110,22 +114,67 @@ def group_rows(c: Comparison) -> list[dict[str, Any]]:
     return rows
 
 
-def summary_rows(c: Comparison) -> list[dict[str, Any]]:
-    """The groups as a person reads them: the settings that tell them apart instead of whole configs."""
-    rows = []
+def _num(v: float | None, digits: int = 2) -> str:
+    return "-" if v is None else f"{v:.{digits}f}"
+
+
+def group_table(c: Comparison) -> Table:
+    """The groups as a person reads them: the settings that tell them apart instead of whole configs, the
+    last iteration as mean ± 95 % CI (n), and the mean of each medium the sessions were executed in."""
+    envs = sorted({e for g in c.groups for e in g.transfer_envs()})
+    t = table(
+        "design",
+        "medium",
+        "algorithm",
+        ("configuration", "wrap"),
+        "budget",
+        ("sessions", "num"),
+        ("last iteration (cm), mean ± 95% CI", "num"),
+        ("best (cm)", "num"),
+        *((f"executed on {e} (cm), mean (n)", "num") for e in envs),
+    )
     for g, r in zip(c.groups, group_rows(c)):
-        rows.append(
-            {
-                "design": f"{r['name']} {g.tag}",
-                "env": g.env,
-                "algo": g.algo,
-                "configuration": c.distinguishing(g, skip=("env", "algo", "budget")) or "-",
-                "budget": f"{g.iterations}x{g.per_iteration}",
-                "sessions": len(g.runs),
-                **{k: v for k, v in r.items() if k.startswith(("last_", "best", "transfer_"))},
-            }
+        last = outcomes.Cell.of(g.last())
+        transfer = [
+            f"{_num(r[f'transfer_{e}'])} (n={r[f'transfer_{e}_n']})" if f"transfer_{e}" in r else "" for e in envs
+        ]
+        t.add(
+            f"{r['name']} {g.tag}",
+            g.env,
+            g.algo,
+            c.distinguishing(g, skip=("env", "algo", "budget")) or "-",
+            budget_text(g.iterations, g.per_iteration),
+            len(g.runs),
+            last.text(),
+            _num(r["best"]),
+            *transfer,
         )
-    return rows
+    return t
+
+
+def design_table(c: Comparison) -> Table:
+    t = table(
+        "design",
+        "parent",
+        "fin",
+        ("area (cm²)", "num"),
+        ("span (mm)", "num"),
+        ("chord (mm)", "num"),
+        ("aspect ratio", "num"),
+        ("mass (g)", "num"),
+    )
+    for r in design_rows(c):
+        t.add(
+            f"{r['name']} {r['tag']}",
+            r["parent"] or "-",
+            r["fin"],
+            r["area_cm2"],
+            r["span_mm"],
+            r["chord_mm"],
+            r["aspect_ratio"],
+            r["mass_g"],
+        )
+    return t
 
 
 def markdown(c: Comparison) -> str:
@@ -147,7 +196,7 @@ def markdown(c: Comparison) -> str:
         config = c.distinguishing(g, skip=("env", "algo", "budget")) or "-"
         lines.append(
             f"| {md_escape(r['name'])} `{r['design']}` | {r['env']} | {r['algo']} | {md_escape(config)} | "
-            f"{g.iterations}x{g.per_iteration} | {r['sessions']} | {last} | {r['best']} | {transfer} |"
+            f"{budget_text(g.iterations, g.per_iteration)} | {r['sessions']} | {last} | {r['best']} | {transfer} |"
         )
     tables = outcomes.markdown(c)
     return (
@@ -158,23 +207,62 @@ def markdown(c: Comparison) -> str:
     )
 
 
-def run_rows(c: Comparison) -> list[dict[str, Any]]:
-    return [
-        {
-            "run": r.id,
-            "design": g.tag,
-            "env": g.env,
-            "algo": g.algo,
-            "seed": r.row["seed"],
-            "status": r.row["status"],
-            "iterations": f"{len(r.curve)}/{g.iterations}",
-            "rollouts": g.rollouts,
-            "config": json.dumps(g.config, sort_keys=True),
-            "evaluated in": ", ".join(sorted(r.transfer)) or "-",
-        }
-        for g in c.groups
-        for r in g.runs
-    ]
+def config_text(g: Group) -> str:
+    """What a group's learner config changes from its algorithm's defaults, "defaults" for nothing."""
+    changed = changed_options(g.algo, g.config)
+    return " ".join(f"{k}={json.dumps(v) if isinstance(v, (list, dict)) else v}" for k, v in changed.items()) or (
+        "defaults"
+    )
+
+
+def run_table(c: Comparison) -> Table:
+    t = table(
+        "run",
+        "design",
+        "medium",
+        "algorithm",
+        ("seed", "num"),
+        "status",
+        ("iterations done", "num"),
+        "budget",
+        ("configuration vs the defaults", "wrap"),
+        "evaluated in",
+    )
+    for g in c.groups:
+        for r in g.runs:
+            t.add(
+                r.id,
+                g.tag,
+                g.env,
+                g.algo,
+                r.row["seed"],
+                r.row["status"],
+                f"{len(r.curve)}/{g.iterations}",
+                budget_text(g.iterations, g.per_iteration),
+                config_text(g),
+                ", ".join(sorted(r.transfer)) or "-",
+            )
+    return t
+
+
+def defaults_of(c: Comparison) -> list[tuple[str, str]]:
+    """(algorithm with its population, its default config as JSON) for each one the runs use."""
+    out = {}
+    for g in c.groups:
+        key = f"{g.algo} ({g.rollouts} rollouts)"
+        if key not in out:
+            try:
+                out[key] = json.dumps(full_config(g.algo, {"rollouts": g.rollouts}), sort_keys=True)
+            except ValueError:
+                continue
+    return list(out.items())
+
+
+def software_table(c: Comparison) -> Table:
+    t = table("software", "version")
+    for r in software_rows(c):
+        t.add(r["software"], r["version"])
+    return t
 
 
 def software_rows(c: Comparison) -> list[dict[str, Any]]:
@@ -192,67 +280,78 @@ def software_rows(c: Comparison) -> list[dict[str, Any]]:
     return rows
 
 
-def _table(rows: list[dict[str, Any]]) -> str:
-    if not rows:
-        return "<p>none</p>"
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    head = "".join(f"<th>{html.escape(k)}</th>" for k in keys)
-    body = "".join(
-        "<tr>" + "".join(f"<td>{html.escape(_cell(r.get(k, '')))}</td>" for k in keys) + "</tr>" for r in rows
-    )
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+class Files:
+    """The images of one page: each written beside it (atomically) as it is added; `images` by name."""
+
+    def __init__(self, folder: Path):
+        self.folder = folder
+        self.images: dict[str, Image] = {}
+        self.paths: dict[str, Path] = {}
+
+    def png(self, name: str, data: bytes, alt: str, css: str = "plot", max_width: int | None = None) -> Image:
+        small, w, h = compact_png(data, max_width)
+        return self._add(name, small, Image(name, alt, w, h, css))
+
+    def svg(self, name: str, text: str, alt: str, css: str, swatches: tuple = ()) -> Image:
+        small = compact_svg(text)
+        w, h = svg_size(small)
+        return self._add(name, small.encode("utf-8"), Image(name, alt, w, h, css, swatches))
+
+    def _add(self, name: str, data: bytes, image: Image) -> Image:
+        path = self.folder / name
+        write_atomic(path, data)
+        self.paths[name] = path
+        self.images[name] = image
+        return image
 
 
-def _cell(v: Any) -> str:
-    if isinstance(v, (dict, list)):
-        return json.dumps(v, sort_keys=True)
-    return "" if v is None else str(v)
+LEGEND_TEXT = re.compile(rf'<text [^>]*font-size="{LEGEND_SIZE:g}" fill="(#[0-9a-fA-F]{{3,8}})"[^>]*>([^<]+)</text>')
 
 
-def _img(name: str, data: bytes, mime: str, alt: str, css: str = "") -> str:
-    return (
-        f'<img alt="{html.escape(alt)}" title="{html.escape(name)}" class="{css}" '
-        f'src="data:{mime};base64,{base64.b64encode(data).decode()}"/>'
-    )
+def sheet_legend(svg: str) -> tuple[tuple[str, str], ...]:
+    """The layer legend drawn in a sheet's SVG header, (name, colour) each, to show at a readable size."""
+    return tuple((name, colour) for colour, name in LEGEND_TEXT.findall(svg))
 
 
-def design_pictures(c: Comparison) -> str:
-    """Each design's sheets (the body once per distinct body) and any render PNG in its folder."""
+def design_pictures(c: Comparison, files: Files) -> list[dict[str, Any]]:
+    """Each design's sheets (the body once per distinct body, its layer legend beside it) and any render
+    PNG in its folder, written into designs/ beside the page."""
     out, bodies = [], set()
     col = colours(c)
     for tag, d in c.designs.items():
         folder = Path(c.folders.get(tag, ""))
         pics = []
-        if d.body_tag not in bodies and (folder / "body" / "preview.svg").exists():
+        body = folder / "body" / "preview.svg"
+        if d.body_tag not in bodies and body.exists():
             bodies.add(d.body_tag)
+            text = body.read_text()
             pics.append(
-                _img(
-                    "body/preview.svg",
-                    (folder / "body" / "preview.svg").read_bytes(),
-                    MIME[".svg"],
-                    f"body sheet {d.body_tag}",
-                    "body",
+                files.svg(
+                    f"designs/body-{d.body_tag}.svg", text, f"body sheet {d.body_tag}", "body", sheet_legend(text)
                 )
             )
         if (folder / "fins" / "preview.svg").exists():
             pics.append(
-                _img(
-                    "fins/preview.svg",
-                    (folder / "fins" / "preview.svg").read_bytes(),
-                    MIME[".svg"],
+                files.svg(
+                    f"designs/{tag}-fins.svg",
+                    (folder / "fins" / "preview.svg").read_text(),
                     f"fin sheet of {tag}",
                     "sheet",
                 )
             )
         for png in sorted(folder.glob("**/*.png")) if folder.is_dir() else []:
+            rel = png.relative_to(folder)
             pics.append(
-                _img(str(png.relative_to(folder)), png.read_bytes(), MIME[".png"], f"{png.stem} of {tag}", "render")
+                files.png(
+                    f"designs/{tag}-{'-'.join(rel.with_suffix('').parts)}.png",
+                    png.read_bytes(),
+                    f"{png.stem} of {tag}",
+                    "render",
+                    max_width=RENDER_WIDTH,
+                )
             )
-        out.append(
-            f'<div class="design"><h3 style="color:{to_hex(col[tag])}">{html.escape(name_of(d))} '
-            f"<code>{tag}</code></h3>{''.join(pics) or '<p>no files in the design folder</p>'}</div>"
-        )
-    return "".join(out)
+        out.append({"tag": tag, "name": name_of(d), "colour": to_hex(col[tag]), "pictures": pics})
+    return out
 
 
 def crawl_note(recorded: str | None, env: str) -> str:
@@ -267,7 +366,7 @@ def crawl_note(recorded: str | None, env: str) -> str:
     )
 
 
-def crawl_animations(c: Comparison) -> str:
+def crawl_animations(c: Comparison, files: Files) -> list[dict[str, Any]]:
     """One animation per design: its first simulator group's best session, final mean policy, re-simulated (the
     caption names the model that re-ran it, crawl_note)."""
     col, shown, out = colours(c), set(), []
@@ -281,23 +380,9 @@ def crawl_animations(c: Comparison) -> str:
         )
         title = f"{name_of(d)} in {g.env}, run {run.id}, iteration {len(run.curve) - 1}"
         svg = crawl_svg(morphology_of(d), crawl, title, to_hex(col[g.tag]))
-        out.append(
-            f"<figure>{_img(f'crawl-{g.tag}.svg', svg.encode(), MIME['.svg'], title, 'crawl')}"
-            f"<figcaption>{html.escape(title)}: {html.escape(crawl_note(g.sim_version, g.env))}"
-            f"</figcaption></figure>"
-        )
-    return "".join(out)
-
-
-def _write(path: Path, data: bytes) -> None:
-    """Write a file atomically (a temporary file beside it, renamed into place)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+        image = files.svg(f"crawl-{g.tag}.svg", svg, title, "crawl")
+        out.append({"image": image, "caption": f"{title}: {crawl_note(g.sim_version, g.env)}"})
+    return out
 
 
 def render_plots(c: Comparison) -> dict[str, bytes]:
@@ -318,67 +403,53 @@ def render_plots(c: Comparison) -> dict[str, bytes]:
     return made
 
 
-STYLE = """body{font-family:sans-serif;max-width:1250px;margin:2em auto;color:#222;padding:0 1em}
-table{border-collapse:collapse;margin:0.5em 0 1.5em}td,th{border:1px solid #ccc;padding:3px 8px;font-size:0.85em}
-th{background:#f2f2f2}img{max-width:100%}code{background:#f4f4f4}.note{background:#fff4d6;padding:0.5em}
-.design{display:inline-block;vertical-align:top;margin:0 1em 1em 0}img.sheet{max-height:360px;
-border:1px solid #ddd}img.body{width:1150px;border:1px solid #ddd}img.render{max-height:360px}
-figure{display:inline-block;margin:0 1em 1em 0}"""
-
-
 NO_TRANSFER = "<p>No complete evaluation in another environment (see <code>chelonia eval</code>).</p>"
 
 
-def page(c: Comparison, images: dict[str, bytes], title: str) -> str:
-    def img(name: str, missing: str = "") -> str:
-        return _img(name, images[name], MIME[".png"], name) if name in images else missing
-
+def diff_tables(c: Comparison) -> list[dict[str, Any]]:
     def changed(v: Any) -> Any:
-        return f"[{len(v)} values]" if isinstance(v, list) and len(v) > 6 else v
+        if isinstance(v, list) and len(v) > 6:
+            return f"[{len(v)} values]"
+        return json.dumps(v, sort_keys=True) if isinstance(v, (dict, list)) else v
 
-    diffs = "".join(
-        f"<h3>{html.escape(name_of(c.designs[t]))} <code>{t}</code> vs <code>{a}</code></h3>"
-        + _table([{"parameter": k, a: changed(va), t: changed(vb)} for k, va, vb in ch])
-        for t, a, ch in c.diffs
-    )
-    notes = "".join(f'<p class="note">{html.escape(n)}</p>' for n in c.notes)
-    synergies = img(
-        "synergies.png",
-        "<p>No GrouPS run here stores its synergy weights (W, τ, α) in the per-iteration learner state.</p>",
-    )
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title><style>{STYLE}</style></head><body>
-<h1>{html.escape(title)}</h1>{notes}
-<h2>Learning</h2>{img("learning_curves.png", "<p>No run has finished an iteration.</p>")}
-{_table(summary_rows(c))}
-<h2>Last iteration</h2>{img("last_iteration.png")}
-<h2>Outcomes</h2>{outcomes.html_tables(c) or "<p>No run has finished an iteration.</p>"}
-<h2>Transfer</h2>{img("transfer.png", NO_TRANSFER)}
-<h2>Designs</h2>{design_pictures(c)}{img("fins.png")}
-{_table(design_rows(c))}
-<h2>The learned gait</h2>{img("gait.png")}
-<h2>Exploration</h2>{img("exploration.png")}
-<h2>GrouPS synergies</h2>{synergies}
-<h2>The simulated crawl</h2>{crawl_animations(c) or "<p>No simulator run to animate.</p>"}
-<h2>Parameter changes along the lineage</h2>{diffs or "<p>One design only.</p>"}
-<h2>Runs</h2>{_table(run_rows(c))}
-<h2>Software</h2>{_table(software_rows(c))}
-</body></html>
-"""
+    out = []
+    for t, a, ch in c.diffs:
+        rows = table("parameter", (a, "wrap"), (t, "wrap"))
+        for k, va, vb in ch:
+            rows.add(k, changed(va), changed(vb))
+        out.append({"name": name_of(c.designs[t]), "tag": t, "against": a, "table": rows})
+    return out
+
+
+def outcome_tables(c: Comparison) -> list[dict[str, Any]]:
+    return [{"title": title, "caption": caption, "table": t} for title, caption, t in outcomes.tables(c)]
 
 
 def write_report(c: Comparison, out: Path, title: str = "chelonia — designs compared") -> dict[str, Path]:
-    """index.html (self-contained) and the PNGs beside it, each written atomically; returns the paths."""
+    """index.html and its images beside it, each written atomically; returns the paths by name."""
     out.parent.mkdir(parents=True, exist_ok=True)
-    images = render_plots(c)
-    text = page(c, images, title)
-    paths = {}
-    for name, data in images.items():
-        paths[name] = out.parent / name
-        _write(paths[name], data)
-    _write(out, text.encode("utf-8"))
-    paths["index.html"] = out
-    return paths
+    files = Files(out.parent)
+    for name, data in render_plots(c).items():
+        files.png(name, data, name)
+    plots = dict(files.images)
+    text = render(
+        "report.html",
+        title=title,
+        notes=c.notes,
+        images=plots,
+        groups=group_table(c),
+        outcomes=outcome_tables(c),
+        no_transfer=NO_TRANSFER,
+        designs=design_pictures(c, files),
+        design_table=design_table(c),
+        crawls=crawl_animations(c, files),
+        diffs=diff_tables(c),
+        runs=run_table(c),
+        defaults=defaults_of(c),
+        software=software_table(c),
+    )
+    write_atomic(out, text.encode("utf-8"))
+    return {**files.paths, "index.html": out}
 
 
 def default_out(home: Path, targets: list[str]) -> Path:
