@@ -28,7 +28,7 @@ from chelonia.store.ledger import Ledger
 from chelonia.jobs.evaluations import evaluate as evaluate_run
 from chelonia.jobs.loop import create_runs, learn as learn_runs, resumable
 from chelonia.present.report import default_out, group_rows, write_report
-from chelonia.present.study_report import study_json
+from chelonia.present.study_report import write_report as write_report_of_study
 
 Target = CrawlerDesign | dict | str
 
@@ -135,7 +135,9 @@ def codesign(
 ) -> dict[str, Any]:
     """Co-design fin and gait from design `d` (as `chelonia codesign`), or continue the study `resume`.
     Returns the study: its settings, candidates (params, tag, score, stderr, reason, runs, secondary)
-    and the best (and its Pareto front when `pareto` names secondary objectives, e.g. "mass,torque")."""
+    and the best (and its Pareto front when `pareto` names secondary objectives, e.g. "mass,torque"); the
+    winner learned again on fresh seeds (`fresh`, the score to quote) and fins A-D (`baseline`), the
+    verdict, and the study's page (`page`, in HOME/reports/STUDY)."""
     root = writable_home(home)
     study_id = resume or create_study(
         root,
@@ -151,8 +153,8 @@ def codesign(
         list(vary or []),
         pareto,
     )
-    st = Study(root, study_id, workers, scheduler=scheduler)
-    return study_json(st.row, st.continue_())
+    Study(root, study_id, workers, scheduler=scheduler).continue_()
+    return write_report_of_study(root, study_id, workers=workers, scheduler=scheduler)
 
 
 def evaluate(

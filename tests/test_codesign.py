@@ -3,6 +3,7 @@ scallops among the choices) with real runs and their secondary objectives; kill 
 ends bit-identical to an uninterrupted study; infeasible candidates recorded with the check's message
 and no runs; the report with fins A-D and the winner on fresh seeds; bad input refused with one line and
 nothing written."""
+import io
 import json
 import shutil
 import signal
@@ -102,12 +103,19 @@ def test_a_small_study_end_to_end_kill_9_and_resume_is_bit_identical(start):
     assert infeasible[0]["secondary"] == {}
     designs = {d["tag"]: d for d in here_json(fresh_home, "design", "list")}
     runs = {r["id"]: r for r in here_json(fresh_home, "runs")}
-    assert len(runs) == 2  # one session of each feasible candidate; none of the infeasible one
+    searched = {rid for c in fresh["candidates"] for rid in c["runs"]}
+    assert len(searched) == 2  # one session of each feasible candidate; none of the infeasible one
+    # every study ends with the winner learned again on a fresh seed (the score it prints) and fins A-D
+    assert fresh["fresh"]["seeds"] == [7] and fresh["fresh"]["n"] == fresh["best"]["n"]
+    (again_rid,) = fresh["fresh"]["runs"]
+    assert runs[again_rid]["seed"] == 7 and fresh["fresh"]["fresh"] == runs[again_rid]["mean_rewards"][-1]
+    assert [b["fin"][0] for b in fresh["baseline"]] == ["A", "B", "C", "D"] and "fresh seeds" in fresh["verdict"]
+    assert set(runs) == searched | {again_rid} | {rid for b in fresh["baseline"] for rid in b["runs"]}
     for c in feasible:
         assert designs[c["tag"]]["parent"] == c["parent"] and c["parent"] in designs
         (rid,) = c["runs"]
         assert runs[rid]["tag"] == c["tag"] and runs[rid]["status"] == "finished"
-        assert c["score"] == runs[rid]["mean_rewards"][-1] and c["stderr"] == 0.0
+        assert c["score"] == runs[rid]["mean_rewards"][-1] and c["stderr"] is None  # one session: no error
         shown = here_json(fresh_home, "design", "show", c["tag"])
         fin = shown["spec"]["fin"]
         # the counts reach the design (a 0 is left out of the spec, as for designs made before the fields)
@@ -155,12 +163,14 @@ def test_a_candidate_whose_design_fails_a_check_is_recorded_with_the_message_and
     code, out, err = run_here("codesign", tag, "--budget", "2", "--sessions", "1", "--iterations", "2",
                               "--rollouts", "4", "--seed", "3", "--json", home=home)
     assert code == 0, err
-    first, second = json.loads(out)["candidates"]
+    study = json.loads(out)
+    first, second = study["candidates"]
     assert first["score"] is not None and len(first["runs"]) == 1
     assert second == {**second, "score": None, "stderr": None, "tag": None, "runs": [], "scores": {},
                       "reason": "cut: a ligament of 0.2 mm is narrower than hinge.min_ligament_mm 1.5"}
     code, out, _ = run_here("runs", "--json", home=home)
-    assert [r["tag"] for r in json.loads(out)] == [first["tag"]]
+    references = {rid for b in study["baseline"] for rid in b["runs"]} | set(study["fresh"]["runs"])
+    assert [r["tag"] for r in json.loads(out) if r["id"] not in references] == [first["tag"]]
 
 
 @pytest.mark.parametrize("args, words", [
@@ -207,11 +217,20 @@ def test_resume_of_an_unknown_study_and_resume_with_settings_are_refused(start):
 
 
 def test_score_is_the_mean_over_sessions_with_its_standard_error_and_the_worst_medium():
-    per_env = {"sim:poppy": [1.0, 3.0], "sim:desert": [0.0, 0.5, 1.0]}
+    per_env = {"sim:poppy": [1.0, 3.0, 2.0], "sim:desert": [0.0, 0.5, 1.0]}
     mean, err = codesign.score_of(per_env, "mean")
     assert mean == pytest.approx((2.0 + 0.5) / 2)
-    assert err == pytest.approx(((1.0) ** 2 + (0.5 / 3**0.5) ** 2) ** 0.5 / 2)
+    assert err == pytest.approx(((1.0 / 3**0.5) ** 2 + (0.5 / 3**0.5) ** 2) ** 0.5 / 2)
     assert codesign.score_of(per_env, "worst") == pytest.approx((0.5, 0.5 / 3**0.5))
+
+
+def test_a_standard_error_needs_three_sessions_and_is_never_printed_as_zero():
+    from chelonia.present.study_report import score_text
+
+    assert codesign.score_of({"sim:poppy": [1.0, 3.0]}, "mean") == (2.0, None)
+    assert codesign.score_of({"sim:poppy": [2.0]}, "worst") == (2.0, None)
+    assert codesign.score_of({"sim:poppy": [1.0, 3.0, 2.0], "sim:desert": [1.0]}, "mean")[1] is None
+    assert score_text(2.0, None) == "2.00" and score_text(2.0, 0.5) == "2.00 ± 0.50" and score_text(None, None) == "-"
 
 
 def test_the_python_api_runs_a_study_and_a_finished_study_resumes_to_itself(start):
@@ -254,7 +273,7 @@ def test_the_report_has_fins_a_d_and_the_winner_on_fresh_seeds_learned_once_and_
     assert runs[rid]["seed"] == 3 and runs[rid]["tag"] == won["tag"] and fresh["fresh"] == runs[rid]["mean_rewards"][-1]
     assert rid not in won["runs"]
     written = sorted(p.name for p in report.iterdir())
-    assert written == ["best_fins.png", "pareto.png", "scores.png", "study.json", "study.md", "winner"]
+    assert written == ["best_fins.png", "index.html", "pareto.png", "scores.png", "study.json", "study.md", "winner"]
     assert all((report / p).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in written if p.endswith(".png"))
     assert json.loads((report / "study.json").read_text())["candidates"] == study["candidates"]
     md = (report / "study.md").read_text()
@@ -368,3 +387,57 @@ def test_a_study_on_a_dask_cluster_ends_as_the_same_study_here(start):
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         there = here_json(copy("there"), *args, "--scheduler", cluster.scheduler_address)
     assert essence(there) == essence(here)
+
+
+def test_a_study_prints_its_fresh_seed_score_at_80_columns_and_writes_a_page_that_loads(start):
+    from PIL import Image as PILImage
+
+    from tests.browser import check_page
+    from tests.conftest import require_tool
+
+    copy, tag = start
+    home = copy()
+    code, out, err = run_here("codesign", tag, "--budget", "2", "--sessions", "1", "--iterations", "2",
+                              "--rollouts", "4", "--seed", "2", home=home)
+    assert code == 0, err
+    lines = out.splitlines()
+    wide = [line for line in lines if len(line) > 80 and not line.startswith("page: ")]  # a path is as long as it is
+    assert wide == [], wide
+    assert "|---" not in out and "± 0.00" not in out and "±" not in out  # one session: no standard errors
+    quoted = next(i for i, line in enumerate(lines) if "fresh-seed score" in line)
+    assert "the score to quote" in lines[quoted] and "search score" in lines[quoted + 1]
+    assert any(line.startswith("  A caretta") for line in lines) and "hand-made fin" in out
+    (listed,) = here_json(home, "studies")
+    folder = home / "reports" / listed["study"]
+    assert f"page: {folder / 'index.html'}" in out
+    assert folder.stat().st_mode & 0o777 == 0o777 & ~_umask()  # a normal folder, not mkdtemp's 0700
+    page = (folder / "index.html").read_text()
+    assert "fresh seeds" in page and "beat" in page and "fin A caretta" in page
+    result = check_page(require_tool("chromium"), folder / "index.html", screenshot=True, width=1280)
+    assert result.errors == [] and [i["alt"] for i in result.images] == ["score history", "best fins"]
+    assert all(i["ok"] for i in result.images) and PILImage.open(io.BytesIO(result.screenshot)).width <= 1280
+
+
+def _umask() -> int:
+    import os
+
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def test_the_verdict_says_whether_the_winner_beats_the_hand_made_fins_and_whether_the_noise_allows_it():
+    from chelonia.present.study_report import verdict
+
+    won = Candidate(0, {}, "t0", "p", 10.0, 0.1, None, ["r"], {})
+    fresh = {"n": 0, "tag": "t0", "search": 10.0, "search_stderr": 0.1, "fresh": 9.0, "fresh_stderr": 0.1,
+             "seeds": [3, 4, 5], "runs": []}
+    base = [{"fin": "A caretta", "tag": "a", "score": 8.0, "stderr": 0.1, "runs": []},
+            {"fin": "B rectangle", "tag": "b", "score": 8.5, "stderr": 0.1, "runs": []}]
+    said = verdict([won], base, fresh)
+    assert "crawled 9.00 ± 0.10 cm on fresh seeds" in said and "beats the best hand-made fin, B rectangle" in said
+    assert "more than two standard errors" in said
+    close = verdict([won], [{**base[1], "score": 8.9}], fresh)
+    assert "beats" in close and "within two standard errors" in close
+    worse = verdict([won], [{**base[1], "score": 9.5, "stderr": None}], {**fresh, "fresh_stderr": None})
+    assert "does not beat" in worse and "untested" in worse

@@ -37,13 +37,14 @@ def codesign_cmd(
     json_out: bool = JSON,
 ) -> None:
     """Co-design fin and gait: propose fins of the smooth family with their claws and scallops, learn each
-    one's gait, keep the best."""
+    one's gait, keep the best; then learn the winner again on fresh seeds and fins A-D, and write the
+    study's page into HOME/reports/STUDY."""
     from chelonia.cli.output import interactive
     from chelonia.cli.progress import run_progress
     from chelonia.jobs import codesign
     from chelonia.jobs.cluster import connect as connect_cluster
     from chelonia.jobs.loop import check_count
-    from chelonia.present.study_report import markdown, score_text, study_json
+    from chelonia.present.study_report import score_text, text, write_report
     from chelonia.store import studies
 
     check_count("--workers", workers)
@@ -89,10 +90,20 @@ def codesign_cmd(
             f"{str(e) or 'interrupted'}; resume with: chelonia codesign --resume {study_id}", highlight=False
         )
         raise typer.Exit(getattr(e, "exit_code", 130))
+    report = write_report(
+        home,
+        study_id,
+        workers=workers,
+        display=lambda ids: run_progress(home, ids, json_out, "codesign: fins A-D and fresh seeds"),
+        scheduler=scheduler,
+    )
     if json_out:
-        print_json(study_json(st.row, cands))
+        print_json(report)
     else:
-        console.print(markdown(st.row, cands), highlight=False, markup=False)
+        console.print(
+            text(st.row, cands, report["baseline"], report["fresh"]), highlight=False, markup=False, soft_wrap=True
+        )
+        console.print(f"page: {report['page']}", highlight=False, soft_wrap=True)
 
 
 def studies_cmd(
@@ -108,7 +119,7 @@ def studies_cmd(
     """Co-design studies in the ledger, or one study's candidates."""
     from chelonia.cli.progress import run_progress
     from chelonia.jobs.loop import check_count
-    from chelonia.present.study_report import markdown, study_json, write_report
+    from chelonia.present.study_report import score_text, study_json, text, write_report
     from chelonia.store import studies
 
     check_count("--workers", workers)
@@ -126,7 +137,9 @@ def studies_cmd(
         else:
             with Ledger(home) as led:
                 row, cands = studies.study(led, study_id), studies.candidates(led, study_id)
-            console.print(markdown(row, cands, report["baseline"], report["fresh"]), highlight=False, markup=False)
+            console.print(
+                text(row, cands, report["baseline"], report["fresh"]), highlight=False, markup=False, soft_wrap=True
+            )
             console.print(f"report: {out}", highlight=False)
         return
     with read_ledger() as led:
@@ -137,7 +150,7 @@ def studies_cmd(
         if json_out:
             print_json(shown[0])
         else:
-            console.print(markdown(rows[0], cands[rows[0]["id"]]), highlight=False, markup=False)
+            console.print(text(rows[0], cands[rows[0]["id"]]), highlight=False, markup=False, soft_wrap=True)
         return
     if json_out:
         print_json([{k: s[k] for k in ("study", "spec", "done", "status", "best")} for s in shown])
@@ -153,6 +166,6 @@ def studies_cmd(
             " ".join(s["spec"]["envs"]),
             f"{s['done']}/{s['spec']['budget']}",
             s["status"],
-            f"{b['score']:.2f} ± {b['stderr']:.2f}" if b else "-",
+            score_text(b["score"], b["stderr"]) if b else "-",
         )
     console.print(t)

@@ -123,15 +123,24 @@ def candidate_design(start: CrawlerDesign, params: dict[str, float], parent: str
     return validate(d.with_label(label, parent))
 
 
-def score_of(per_env: dict[str, list[float]], objective: str) -> tuple[float, float]:
-    """(score, standard error): per medium the mean over sessions and its standard error; over media the
-    mean (errors combined in quadrature) or the worst medium's."""
+MIN_SE_SESSIONS = 3  # sessions from which a standard error is given: below, one or two values say nothing of it
+
+
+def score_of(per_env: dict[str, list[float]], objective: str) -> tuple[float, float | None]:
+    """(score, standard error): per medium the mean over sessions and its standard error (None below
+    MIN_SE_SESSIONS sessions); over media the mean (errors combined in quadrature, None when one medium
+    has none) or the worst medium's."""
     means = {e: float(np.mean(v)) for e, v in per_env.items()}
-    errs = {e: float(np.std(v, ddof=1) / math.sqrt(len(v))) if len(v) > 1 else 0.0 for e, v in per_env.items()}
+    errs = {
+        e: float(np.std(v, ddof=1) / math.sqrt(len(v))) if len(v) >= MIN_SE_SESSIONS else None
+        for e, v in per_env.items()
+    }
     if objective == "worst":
         worst = min(means, key=lambda e: (means[e], e))
         return means[worst], errs[worst]
-    return float(np.mean(list(means.values()))), math.sqrt(sum(e * e for e in errs.values())) / len(errs)
+    known = [e for e in errs.values() if e is not None]
+    combined = math.sqrt(sum(e * e for e in known)) / len(errs) if len(known) == len(errs) else None
+    return float(np.mean(list(means.values()))), combined
 
 
 # the study's settings ------------------------------------------------------------------------------

@@ -1,11 +1,17 @@
-"""A co-design study as a table: each candidate's score with its standard error and secondary objectives,
-its tag and parent, or why it is infeasible; the winner, its Pareto front when asked, and, in the
-written report, the winner against fins A-D and on fresh seeds, with its cut files and BUILD.md."""
+"""A co-design study as people read it: each candidate's score (with its standard error from three
+sessions) and secondary objectives, its tag and parent, or why it is infeasible; the winner, its Pareto
+front when asked; and, in the written report, the winner learned again on fresh seeds (the score to
+quote: the search score of the best of many noisy candidates is biased upward) against fins A-D, one
+sentence saying whether it beats them, an HTML page (templates/study.html) and the winner's cut files
+and BUILD.md. Three forms: study.md (markdown), the terminal's 80-column text, and index.html."""
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
+import os
+import textwrap
 from pathlib import Path
 from typing import Any, Callable
 
@@ -19,12 +25,62 @@ from chelonia.jobs.secondaries import SECONDARIES, pareto_front
 from chelonia.jobs.study_baselines import baseline, winner_on_fresh_seeds
 from chelonia.present.study_plots import plot_best_fins, plot_pareto, plot_scores
 from chelonia.store.studies import Candidate
+from chelonia.present.comparison import budget_text
+from chelonia.present.page import Image, compact_png, render, table
 
 WINNER_FOLDER = "winner"
+WIDTH = 80  # columns of the terminal summary
 
 
 def score_text(score: float | None, err: float | None) -> str:
-    return "-" if score is None else f"{score:.2f} ± {err:.2f}"
+    """A score in cm, with ± its standard error where there is one (three sessions or more)."""
+    if score is None:
+        return "-"
+    return f"{score:.2f}" + ("" if err is None else f" ± {err:.2f}")
+
+
+def _seeds_text(seeds: list[int]) -> str:
+    return f"{seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else str(seeds[0])
+
+
+def verdict(cands: list[Candidate], baseline: list[dict[str, Any]] | None, fresh: dict[str, Any] | None) -> str | None:
+    """One sentence: whether the winner, scored on fresh seeds, beats the best of the hand-made fins, and
+    whether the difference is larger than the noise (two standard errors) or untested (no standard errors
+    below three sessions). None before fins A-D and the fresh seeds are learned."""
+    won = best(cands)
+    if won is None:
+        return "No candidate was feasible: there is no winner to set against the hand-made fins."
+    if fresh is None or baseline is None:
+        return None
+    if fresh["fresh"] is None:
+        return (
+            f"The winner, candidate #{won.n} ({won.tag}), made no valid trial on fresh seeds: it has no "
+            "selection-corrected score to set against the hand-made fins."
+        )
+    scored = [b for b in baseline if b["score"] is not None]
+    if not scored:
+        return f"The winner scored {fresh['fresh']:.2f} cm on fresh seeds; no hand-made fin made a valid trial."
+    top = max(scored, key=lambda b: b["score"])
+    diff = fresh["fresh"] - top["score"]
+    beats = "beats" if diff > 0 else "does not beat"
+    if fresh["fresh_stderr"] is not None and top["stderr"] is not None:
+        se = math.hypot(fresh["fresh_stderr"], top["stderr"])
+        if abs(diff) > 2 * se:
+            how = f"by {abs(diff):.2f} cm, more than two standard errors ({2 * se:.2f} cm)"
+        else:
+            beats = "is ahead of" if diff > 0 else "is behind"
+            how = (
+                f"by {abs(diff):.2f} cm, within two standard errors ({2 * se:.2f} cm): these sessions do not "
+                "establish whether it beats the hand-made fins"
+            )
+    else:
+        how = f"by {abs(diff):.2f} cm, with too few sessions for a standard error: the difference is untested"
+    return (
+        f"The winner, candidate #{won.n} ({won.tag}), crawled {score_text(fresh['fresh'], fresh['fresh_stderr'])} "
+        f"cm on fresh seeds (search score {score_text(fresh['search'], fresh['search_stderr'])} cm, biased by "
+        f"selection) and {beats} the best hand-made fin, {top['fin']} at {score_text(top['score'], top['stderr'])} "
+        f"cm, {how}."
+    )
 
 
 def _value_text(v: float | None) -> str:
@@ -58,7 +114,87 @@ def study_json(
         out["baseline"] = baseline
     if fresh is not None:
         out["fresh"] = fresh
+    said = verdict(cands, baseline, fresh)
+    if said is not None and (baseline is not None or fresh is not None):
+        out["verdict"] = said
     return out
+
+
+def _setting_text(sp: dict[str, Any]) -> str:
+    sessions = f"{sp['sessions']} session{'s' if sp['sessions'] != 1 else ''}"
+    return f"{sessions} × {budget_text(sp['iterations'], sp['rollouts'] + 1)} each, seed {sp['seed']}"
+
+
+def _params_text(c: Candidate) -> str:
+    return ", ".join(
+        f"{k.split('.')[-1]}={v:.3f}" if isinstance(v, float) else f"{k.split('.')[-1]}={v}"
+        for k, v in c.params.items()
+    )
+
+
+def text(
+    study: dict[str, Any],
+    cands: list[Candidate],
+    baseline: list[dict[str, Any]] | None = None,
+    fresh: dict[str, Any] | None = None,
+    width: int = WIDTH,
+) -> str:
+    """The study for a terminal of `width` columns: aligned columns, an infeasible candidate's reason on
+    its own indented lines, the fresh-seed score first (the search score beside it), fins A-D, the verdict."""
+    sp = study["spec"]
+
+    def wrap(line: str, indent: str = "") -> list[str]:
+        return textwrap.wrap(line, width, subsequent_indent=indent, break_on_hyphens=False) or [""]
+
+    out = wrap(
+        f"Study {study['id']}: {len(cands)}/{sp['budget']} candidates from {sp['tag']} on {', '.join(sp['envs'])} "
+        f"({sp['objective']} over media), {_setting_text(sp)}."
+    )
+    heads = {x.name: f"{x.name} {x.unit}" if len(f"{x.name} {x.unit}") <= 9 else x.name for x in SECONDARIES.values()}
+    cols = [("#", 3, ">"), ("score cm", 12, "<")]
+    cols += [(h, max(6, len(h)), ">") for h in heads.values()]
+    cols += [("design", 12, "<"), ("parent", 12, "<")]
+
+    def row(cells: list[str]) -> str:
+        return "  ".join(f"{c:{a}{w}}" for c, (_, w, a) in zip(cells, cols)).rstrip()
+
+    out += ["", row([c[0] for c in cols])]
+    for c in cands:
+        values = [_value_text(c.secondary.get(name)) for name in SECONDARIES]
+        out.append(row([str(c.n), score_text(c.score, c.stderr), *values, c.tag or "-", c.parent or "-"]))
+        if c.reason:
+            out += wrap(f"     infeasible: {c.reason}", "     ")
+    units = [f"{x.name} in {x.unit} ({x.help})" for x in SECONDARIES.values() if heads[x.name] == x.name]
+    if units:
+        out += wrap("  " + "; ".join(units), "  ")
+    won = best(cands)
+    if won is not None:
+        out += [""] + wrap(f"Winner: candidate {won.n}, {won.tag} ({_params_text(won)}).", "  ")
+        if fresh is not None:
+            out.append(
+                f"  fresh-seed score {score_text(fresh['fresh'], fresh['fresh_stderr'])} cm "
+                f"(seeds {_seeds_text(fresh['seeds'])}): the score to quote"
+            )
+            out.append(
+                f"  search score     {score_text(fresh['search'], fresh['search_stderr'])} cm "
+                f"(seeds {_seeds_text(list(range(sp['seed'], sp['seed'] + sp['sessions'])))}): biased by selection"
+            )
+        else:
+            out.append(f"  search score {score_text(won.score, won.stderr)} cm (biased by selection)")
+    if baseline:
+        out += ["", "Hand-made fins on the start design, the study's seeds and budget:"]
+        out += [f"  {b['fin']:<14}{score_text(b['score'], b['stderr']):<16}{b['tag']}" for b in baseline]
+    said = verdict(cands, baseline, fresh)
+    if said is not None and (baseline is not None or fresh is not None):
+        out += [""] + wrap(said)
+    front = front_of(study, cands)
+    if front is not None:
+        out += [""] + wrap(
+            f"Pareto front over the score (higher) and {', '.join(sp['pareto'])} (lower): "
+            + (", ".join(f"#{c.n}" for c in front) or "no candidate with all of them recorded")
+            + "."
+        )
+    return "\n".join(out) + "\n"
 
 
 def markdown(
@@ -72,8 +208,7 @@ def markdown(
     units = " | ".join(f"{s.name} {s.unit}" for s in SECONDARIES.values())
     lines = [
         f"Study {study['id']}: {len(cands)}/{sp['budget']} candidates from {sp['tag']} on "
-        f"{', '.join(sp['envs'])} ({sp['objective']} over media), {sp['sessions']} sessions x "
-        f"{sp['iterations']} iterations x {sp['rollouts'] + 1} rollouts each, seed {sp['seed']}.",
+        f"{', '.join(sp['envs'])} ({sp['objective']} over media), {_setting_text(sp)}.",
         "",
         f"| # | score cm | {units} | design | parent | infeasible because |",
         "|---|---|" + "---|" * len(SECONDARIES) + "---|---|---|",
@@ -86,11 +221,11 @@ def markdown(
         )
     won = best(cands)
     if won is not None:
-        params = ", ".join(
-            f"{k.split('.')[-1]}={v:.3f}" if isinstance(v, float) else f"{k.split('.')[-1]}={v}"
-            for k, v in won.params.items()
-        )
-        lines += ["", f"Best: candidate {won.n}, {won.tag}, {score_text(won.score, won.stderr)} cm ({params})."]
+        lines += [
+            "",
+            f"Best: candidate {won.n}, {won.tag}, search score {score_text(won.score, won.stderr)} cm "
+            f"({_params_text(won)}).",
+        ]
     front = front_of(study, cands)
     if front is not None:
         lines += [
@@ -105,7 +240,7 @@ def markdown(
             lines.append(f"| codesign #{won.n} | {score_text(won.score, won.stderr)} | {won.tag} |")
         lines += [f"| {b['fin']} | {score_text(b['score'], b['stderr'])} | {b['tag']} |" for b in baseline]
     if fresh:
-        seeds = f"{fresh['seeds'][0]}-{fresh['seeds'][-1]}" if len(fresh["seeds"]) > 1 else str(fresh["seeds"][0])
+        seeds = _seeds_text(fresh["seeds"])
         lines += [
             "",
             "The winner is the best of many noisy scores (the winner's curse); learned again on seeds the "
@@ -117,6 +252,9 @@ def markdown(
             f"| #{fresh['n']} {fresh['tag']} | {score_text(fresh['search'], fresh['search_stderr'])} | "
             f"{score_text(fresh['fresh'], fresh['fresh_stderr'])} |",
         ]
+    said = verdict(cands, baseline, fresh)
+    if said is not None and (baseline is not None or fresh is not None):
+        lines += ["", said]
     return "\n".join(lines) + "\n"
 
 
@@ -145,6 +283,85 @@ def design_files(ledger: Ledger, tag: str) -> dict[str, bytes]:
     return files
 
 
+def _png(name: str, data: bytes, alt: str) -> tuple[bytes, Image]:
+    small, w, h = compact_png(data)
+    return small, Image(name, alt, w, h)
+
+
+def page(
+    study: dict[str, Any],
+    cands: list[Candidate],
+    images: dict[str, Image],
+    baseline: list[dict[str, Any]] | None = None,
+    fresh: dict[str, Any] | None = None,
+) -> str:
+    """The study's HTML page: the verdict, the score history with fins A-D and the fresh-seed score as
+    reference lines, the best outlines at scale, the reference table and every candidate."""
+    sp = study["spec"]
+    won = best(cands)
+    reference = table("", ("score cm", "num"), "seeds", "design")
+    search_seeds = _seeds_text(list(range(sp["seed"], sp["seed"] + sp["sessions"])))
+    if won is not None and fresh is not None:
+        reference.add(
+            f"winner #{won.n} on fresh seeds (the score to quote)",
+            score_text(fresh["fresh"], fresh["fresh_stderr"]),
+            _seeds_text(fresh["seeds"]),
+            won.tag,
+        )
+    if won is not None:
+        reference.add(
+            f"winner #{won.n}, search score (biased by selection)",
+            score_text(won.score, won.stderr),
+            search_seeds,
+            won.tag,
+        )
+    for b in baseline or []:
+        reference.add(f"fin {b['fin']}", score_text(b["score"], b["stderr"]), search_seeds, b["tag"])
+    candidates = table(
+        ("#", "num"),
+        ("score cm", "num"),
+        *((f"{x.name} ({x.unit})", "num") for x in SECONDARIES.values()),
+        "design",
+        "parent",
+        ("parameters", "wrap"),
+        ("infeasible because", "wrap"),
+    )
+    for c in cands:
+        candidates.add(
+            c.n,
+            score_text(c.score, c.stderr),
+            *(_value_text(c.secondary.get(name)) for name in SECONDARIES),
+            c.tag or "-",
+            c.parent or "-",
+            _params_text(c),
+            c.reason or "",
+        )
+    front = front_of(study, cands)
+    return render(
+        "study.html",
+        title=f"chelonia co-design study {study['id']}",
+        setting=f"{len(cands)}/{sp['budget']} candidates from {sp['tag']} on {', '.join(sp['envs'])} "
+        f"({sp['objective']} over media), {_setting_text(sp)}.",
+        verdict=verdict(cands, baseline, fresh),
+        images=images,
+        reference=reference,
+        candidates=candidates,
+        pareto=None
+        if front is None
+        else (
+            f"Pareto front over the score (higher) and {', '.join(sp['pareto'])} (lower): "
+            + (", ".join(f"#{c.n}" for c in front) or "no candidate with all of them recorded")
+            + "."
+        ),
+    )
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def write_study(
     ledger: Ledger,
     study: dict[str, Any],
@@ -153,25 +370,33 @@ def write_study(
     baseline: list[dict[str, Any]] | None = None,
     fresh: dict[str, Any] | None = None,
 ) -> list[Path]:
-    """study.md, study.json, scores.png and best_fins.png (and pareto.png when the study asks for a front,
-    and the winner's rendered files, cut files and BUILD.md, in winner/) in `folder`: all written into a
-    temporary folder beside it, which then takes the folder's place."""
+    """index.html, study.md, study.json, scores.png and best_fins.png (and pareto.png when the study asks
+    for a front, and the winner's rendered files, cut files and BUILD.md, in winner/) in `folder`: all
+    written into a temporary folder beside it, which then takes the folder's place, with the permissions
+    a new folder gets (the umask's, not the temporary folder's 0700)."""
     outlines = {c.tag: load_design(ledger, c.tag).fin_outline() for c in cands if c.feasible}
-    files = {
+    images: dict[str, Image] = {}
+    files: dict[str, bytes] = {
         "study.md": markdown(study, cands, baseline, fresh).encode(),
         "study.json": (json.dumps(study_json(study, cands, baseline, fresh), indent=2) + "\n").encode(),
-        "scores.png": plot_scores(cands),
-        "best_fins.png": plot_best_fins(cands, outlines),
+    }
+    pictures = {
+        "scores.png": (plot_scores(cands, baseline, fresh), "score history"),
+        "best_fins.png": (plot_best_fins(cands, outlines), "best fins"),
     }
     front = front_of(study, cands)
     if front is not None:
-        files["pareto.png"] = plot_pareto(cands, front, study["spec"]["pareto"])
+        pictures["pareto.png"] = (plot_pareto(cands, front, study["spec"]["pareto"]), "Pareto front")
+    for name, (data, alt) in pictures.items():
+        files[name], images[name] = _png(name, data, alt)
+    files["index.html"] = page(study, cands, images, baseline, fresh).encode("utf-8")
     won = best(cands)
     if won is not None:
         files.update({f"{WINNER_FOLDER}/{p}": data for p, data in design_files(ledger, won.tag).items()})
     folder = Path(folder)
     check_out(folder)
     replace_folder(folder, files)
+    folder.chmod(0o777 & ~_umask())
     return [folder / name for name in files if "/" not in name] + ([folder / WINNER_FOLDER] if won else [])
 
 
@@ -181,16 +406,32 @@ def check_out(folder: Path) -> None:
         raise UserError(f"--out {folder}: exists and is not a study report; name a new or empty folder")
 
 
+def study_folder(home: Path, study_id: str) -> Path:
+    """Where every study's page is written when it ends, beside compare's pages."""
+    return Path(home) / "reports" / study_id
+
+
 def write_report(
-    home: Path, study_id: str, folder: Path, workers: int = 1, display: Callable[[list[str]], Any] | None = None
+    home: Path,
+    study_id: str,
+    folder: Path | None = None,
+    workers: int = 1,
+    display: Callable[[list[str]], Any] | None = None,
+    scheduler: str | None = None,
 ) -> dict[str, Any]:
-    """The study's written report: fins A-D and the winner on fresh seeds learned first (or found from
-    an earlier report), then the files. The study as study.json has it, and the paths written."""
-    check_out(Path(folder))
-    st = Study(home, study_id, workers, display=display)
+    """The study's written report (into `folder`, by default study_folder): fins A-D and the winner on
+    fresh seeds learned first (or found from an earlier report), then the files. The study as study.json
+    has it, the paths written and the page."""
+    folder = Path(folder) if folder is not None else study_folder(home, study_id)
+    check_out(folder)
+    st = Study(home, study_id, workers, display=display, scheduler=scheduler)
     base = baseline(st)
     fresh = winner_on_fresh_seeds(st)
     with Ledger(home) as led:
         cands = studies.candidates(led, study_id)
         paths = write_study(led, st.row, cands, folder, base, fresh)
-    return {**study_json(st.row, cands, base, fresh), "files": [str(p) for p in paths]}
+    return {
+        **study_json(st.row, cands, base, fresh),
+        "files": [str(p) for p in paths],
+        "page": str(folder / "index.html"),
+    }
