@@ -7,6 +7,7 @@
     python benchmarks/run.py dem        # the DEM reference (LIGGGHTS; hours, so only when named)
     python benchmarks/run.py dem-crawler [--quick]   # the whole robot free in the DEM (quick < 15 min; full: hours)
     python benchmarks/run.py codesign   # a 40-candidate co-design study (minutes; only when named)
+    python benchmarks/run.py codesign-samplers [--quick]   # TPE against random search, 5 study seeds
 
 Numbers are from one run on one machine: compare the ratios within a run, not absolute times."""
 from __future__ import annotations
@@ -21,10 +22,11 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from benchmarks import body, codesign, common, dem, dem_crawler, fabrication, learning, loop, sim  # noqa: E402
+from benchmarks import (  # noqa: E402
+    body, codesign, codesign_samplers, common, dem, dem_crawler, fabrication, learning, loop, sim)
 
 SUITES = {"fabrication": fabrication, "learning": learning, "sim": sim, "body": body, "loop": loop, "dem": dem,
-          "codesign": codesign, "dem-crawler": dem_crawler}
+          "codesign": codesign, "dem-crawler": dem_crawler, "codesign-samplers": codesign_samplers}
 DEFAULT = ["fabrication", "learning", "sim", "body", "loop"]
 HEAD = (f"# chelonia benchmarks\n\nMachine: {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}. Each section is one suite's latest run (`python benchmarks/run.py NAME`); "

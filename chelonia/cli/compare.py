@@ -18,7 +18,8 @@ def compare_cmd(
     out: Optional[Path] = typer.Option(None, "--out", help="report path (default: HOME/reports/...)"),
     json_out: bool = JSON,
 ) -> None:
-    """A self-contained HTML report comparing designs and their learning, and a summary here."""
+    """An HTML report comparing designs and their learning (its images in the folder beside it), and a summary
+    here."""
     from chelonia.present.comparison import resolve
     from chelonia.present.report import default_out, group_rows, markdown, write_report
 
