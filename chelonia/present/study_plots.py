@@ -50,11 +50,11 @@ def plot_scores(
             ax.axhline(b["score"], color=f"C{k + 2}", ls=":", lw=1.2, label=f"fin {b['fin']}: {b['score']:.2f} cm")
     if fresh is not None and fresh.get("fresh") is not None:
         ax.axhline(
-            fresh["fresh"], color="C3", lw=1.6, label=f"winner #{fresh['n']} on fresh seeds: {fresh['fresh']:.2f} cm"
+            fresh["fresh"], color="black", lw=1.6, label=f"winner #{fresh['n']} on fresh seeds: {fresh['fresh']:.2f} cm"
         )
         if fresh.get("fresh_stderr") is not None:
             ax.axhspan(
-                fresh["fresh"] - fresh["fresh_stderr"], fresh["fresh"] + fresh["fresh_stderr"], color="C3", alpha=0.12
+                fresh["fresh"] - fresh["fresh_stderr"], fresh["fresh"] + fresh["fresh_stderr"], color="0.5", alpha=0.15
             )
     ax.set_xlabel("candidate")
     ax.set_ylabel("final mean-policy reward (cm)")
