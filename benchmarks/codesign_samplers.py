@@ -100,6 +100,20 @@ def run(quick: bool = False) -> dict:
         f"| TPE − random, per seed | {_spread(diffs['search'])} | {_spread(diffs['fresh'])} | "
         f"TPE ahead on fresh seeds in {sum(d > 0 for d in diffs['fresh'])} of {len(diffs['fresh'])} |"
     )
+    d = np.array(diffs["fresh"], dtype=float)
+    if len(d) > 1:
+        se = d.std(ddof=1) / np.sqrt(len(d))
+        lines += [
+            "",
+            f"On fresh seeds TPE − random is {d.mean():+.2f} cm with a standard error of {se:.2f} over the "
+            f"{len(d)} study seeds: "
+            + (
+                "more than two standard errors, so at this budget TPE finds better fins than random search."
+                if d.mean() > 2 * se
+                else "within two standard errors, so at this budget these seeds do not establish that TPE finds "
+                "better fins than random search."
+            ),
+        ]
     lines += [
         "",
         "| seed | TPE search | TPE fresh | random search | random fresh |",
