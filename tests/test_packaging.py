@@ -62,6 +62,19 @@ def test_the_wheel_holds_every_package_data_file_and_the_license(dist, kind):
     assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)
 
 
+def test_the_wheel_marks_every_package_typed_and_carries_the_project_metadata(dist):
+    out, _ = dist
+    (wheel,) = out.glob("chelonia-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    assert [p for p in PACKAGES if f"{p}/py.typed" not in names] == []
+    meta = next(n for n in names if n.endswith(".dist-info/METADATA"))
+    text = zipfile.ZipFile(wheel).read(meta).decode()
+    classifiers = [line.split(": ", 1)[1] for line in text.splitlines() if line.startswith("Classifier: ")]
+    assert "Typing :: Typed" in classifiers and "Programming Language :: Python :: 3.11" in classifiers
+    assert "Intended Audience :: Science/Research" in classifiers
+    assert "Author: The chelonia authors" in text and "Keywords: " in text
+
+
 def test_the_unpacked_wheel_finds_its_data_outside_the_checkout(dist, tmp_path):
     """The failure a non-editable install had: the default morphology file was not installed."""
     out, _ = dist

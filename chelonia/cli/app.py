@@ -17,11 +17,24 @@ try:  # typer >= 0.20 carries its own copy of click
 except ImportError:
     from click.exceptions import ClickException
 
+from typer.core import TyperOption
+
 from chelonia.cli import codesign, compare, demo, design, evaluate, hardware, learn
 from chelonia.cli.common import STATE
 from chelonia.cli.output import console, error_line
 from chelonia.errors import Stopped, UserError
 from chelonia.version import __version__
+
+_value_type = TyperOption.display_type_rich
+
+
+def _flag_type(self: TyperOption, ctx) -> str | None:
+    """No type after a flag in the rich help: a flag takes no value (typer 0.2x shows `<bool>` there,
+    its plain help shows nothing)."""
+    return None if self.is_flag else _value_type(self, ctx)
+
+
+TyperOption.display_type_rich = _flag_type  # type: ignore[method-assign]
 
 app = typer.Typer(
     add_completion=False,

@@ -19,7 +19,7 @@ def codesign_cmd(
     objective: str = typer.Option("mean", "--objective", help="over several --env: mean | worst"),
     budget: int = typer.Option(40, "--budget", help="candidates to propose"),
     algo: str = typer.Option("groups", "--algo", help="the inner learner: groups | power | cma | random"),
-    iterations: int = typer.Option(10, "--iterations"),
+    iterations: int = typer.Option(10, "--iterations", help="learning iterations per session"),
     rollouts: int = typer.Option(20, "--rollouts", help="rollouts per iteration (plus one of the mean policy)"),
     sessions: int = typer.Option(3, "--sessions", help="sessions per candidate and medium, seeds seed .. seed+N-1"),
     seed: int = typer.Option(0, "--seed", help="seeds the optimiser and the sessions"),
@@ -36,8 +36,9 @@ def codesign_cmd(
     resume: Optional[str] = typer.Option(None, "--resume", help="continue an interrupted study"),
     json_out: bool = JSON,
 ) -> None:
-    """Co-design fin and gait: propose fins of the smooth family with their claws and scallops, learn each
-    one's gait, keep the best."""
+    """Co-design fin and gait: propose fins of the smooth family, learn each one's gait, keep the best.
+
+    Each candidate is a fin of the family with its claws and scallops (and any --vary field)."""
     from chelonia.cli.output import interactive
     from chelonia.cli.progress import run_progress
     from chelonia.jobs import codesign

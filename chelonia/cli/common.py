@@ -69,7 +69,11 @@ ROBOT_FILE_OPT = typer.Option(
 )
 PORT_OPT = typer.Option(None, "--port", help="hardware: servo bus device, e.g. /dev/ttyUSB0")
 CAMERA_OPT = typer.Option(None, "--camera", help="hardware: camera index, video/image file or stream URL")
-RESET_OPT = typer.Option(None, "--reset", help="hardware: manual | manual:SECONDS | ur:ADDRESS")
+RESET_OPT = typer.Option(
+    None,
+    "--reset",
+    help="hardware: manual | manual:SECONDS | ur:ADDRESS (default: the robot file's, else manual; a resumed run keeps its own)",
+)
 
 
 def connected_robot(home: Path, design, robot: Optional[Path], given: dict, stored: Optional[dict] = None):

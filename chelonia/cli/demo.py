@@ -10,7 +10,7 @@ from chelonia.cli.common import home_to_write, JSON
 from chelonia.cli.output import console, err_console, print_json
 
 
-def demo_cmd(workers: int = typer.Option(2, "--workers"), json_out: bool = JSON) -> None:
+def demo_cmd(workers: int = typer.Option(2, "--workers", help="local worker processes"), json_out: bool = JSON) -> None:
     """The whole study in the simulator: four fins, lab learning, desert transfer, the report."""
     from chelonia.cli.demo_study import run_demo
     from chelonia.cli.progress import run_progress

@@ -122,7 +122,7 @@ def design_list(json_out: bool = JSON) -> None:
     console.print(t)
 
 
-def design_show(tag: str, json_out: bool = JSON) -> None:
+def design_show(tag: str = typer.Argument(..., help="design tag (or a unique prefix)"), json_out: bool = JSON) -> None:
     """A design's parameters, files and checks."""
     import json
 
@@ -164,7 +164,11 @@ def design_show(tag: str, json_out: bool = JSON) -> None:
     console.print(f"{len(files)} files; checks: {'all passed' if not failed else f'{len(failed)} FAILED'}")
 
 
-def design_diff(a: str, b: str, json_out: bool = JSON) -> None:
+def design_diff(
+    a: str = typer.Argument(..., help="a design tag (or a unique prefix)"),
+    b: str = typer.Argument(..., help="the design to compare it with"),
+    json_out: bool = JSON,
+) -> None:
     """The parameters that differ between two designs."""
     from chelonia.jobs.designs import load_design
 

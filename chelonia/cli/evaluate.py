@@ -27,9 +27,9 @@ from chelonia.store.ledger import Ledger
 
 
 def eval_cmd(
-    run: str,
+    run: str = typer.Argument(..., help="run id (or a unique prefix)"),
     env: str = typer.Option(..., "--env", help="environment to execute the mean policies in"),
-    repeats: int = typer.Option(1, "--repeats"),
+    repeats: int = typer.Option(1, "--repeats", help="trials of each policy (their rewards are averaged)"),
     robot: Optional[Path] = ROBOT_FILE_OPT,
     port: Optional[str] = PORT_OPT,
     camera: Optional[str] = CAMERA_OPT,
@@ -88,7 +88,7 @@ def eval_cmd(
 
 
 def policy_export(
-    run: str,
+    run: str = typer.Argument(..., help="run id (or a unique prefix)"),
     iteration: Optional[int] = typer.Option(None, "--iteration", help="iteration K (default: the last)"),
     best: bool = typer.Option(False, "--best", help="the iteration whose mean policy scored best"),
     out: Optional[Path] = typer.Option(
@@ -124,7 +124,7 @@ def policy_export(
 def play_cmd(
     source: str = typer.Argument(..., help="a run id, or a policy file from `chelonia policy export`"),
     env: str = typer.Option(..., "--env", help="sim:poppy | sim:desert | hardware"),
-    repeats: int = typer.Option(1, "--repeats"),
+    repeats: int = typer.Option(1, "--repeats", help="trials of the policy, each recorded"),
     iteration: Optional[int] = typer.Option(None, "--iteration", help="of a run: iteration K (default: the last)"),
     best: bool = typer.Option(False, "--best", help="of a run: the iteration whose mean policy scored best"),
     robot: Optional[Path] = ROBOT_FILE_OPT,

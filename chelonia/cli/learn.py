@@ -29,10 +29,10 @@ def learn_cmd(
     tag: Optional[str] = typer.Argument(None, help="design tag (or a unique prefix)"),
     env: str = typer.Option("sim:poppy", "--env", help="sim:poppy | sim:desert | hardware"),
     algo: str = typer.Option("groups", "--algo", help="groups | power | cma | random"),
-    iterations: int = typer.Option(10, "--iterations"),
+    iterations: int = typer.Option(10, "--iterations", help="learning iterations per session"),
     rollouts: int = typer.Option(20, "--rollouts", help="rollouts per iteration (plus one of the mean policy)"),
     sessions: int = typer.Option(1, "--sessions", help="independent sessions, seeds seed .. seed+N-1"),
-    seed: int = typer.Option(0, "--seed"),
+    seed: int = typer.Option(0, "--seed", help="seeds the learner and the simulator; sessions take seed .. seed+N-1"),
     workers: int = typer.Option(1, "--workers", help="local worker processes"),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:port)"),
     resume: Optional[str] = typer.Option(None, "--resume", help="continue an interrupted run"),
@@ -214,13 +214,32 @@ def _dry_run(tag: Optional[str], algo: str, rollouts: int, seed: int, options: d
             }
         )
         return
-    console.print(f"dry run of {d.tag} ({d.servo.profile}): raw limits {limits.tolist()}")
-    for i, traj in enumerate(raw[:3]):
-        console.print(f"trajectory {i}: " + " ".join("/".join(str(v) for v in step) for step in traj))
-    console.print(f"... {len(raw)} trajectories of {raw.shape[1]} steps; nothing was moved")
+    for line in dry_run_lines(d.tag, d.servo.profile, list(JOINTS), limits.tolist(), raw.tolist()):
+        console.print(line, highlight=False, soft_wrap=True)
 
 
-def runs_cmd(tag: Optional[str] = typer.Argument(None), json_out: bool = JSON) -> None:
+def dry_run_lines(
+    tag: str, servo: str, joints: list[str], limits: list, trajectories: list, shown: int = 3
+) -> list[str]:
+    """The dry run as text: each joint's limits, then the first `shown` trajectories, a line per joint with
+    its targets step by step (raw servo units)."""
+    width = max(map(len, joints))
+    steps = len(trajectories[0]) if trajectories else 0
+    lines = [
+        f"dry run of design {tag} ({servo} servos), in raw servo units; nothing was moved",
+        "joint limits (raw, low to high):",
+        *(f"  {j:<{width}}  {lo} to {hi}" for j, (lo, hi) in zip(joints, limits)),
+    ]
+    for i, traj in enumerate(trajectories[:shown]):
+        lines.append(f"trajectory {i + 1} of {len(trajectories)}, targets at each of its {steps} steps:")
+        lines += [f"  {j:<{width}}  " + " ".join(str(step[k]) for step in traj) for k, j in enumerate(joints)]
+    return lines
+
+
+def runs_cmd(
+    tag: Optional[str] = typer.Argument(None, help="only the runs of this design (tag or unique prefix)"),
+    json_out: bool = JSON,
+) -> None:
     """Runs in the ledger with status (running, finished, interrupted) and progress."""
     from chelonia.jobs.loop import summary
     from learning.algos import changed_options

@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from rich.console import Console
+from rich.table import Column
 from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
@@ -23,6 +24,11 @@ from chelonia.store.ledger import Ledger
 PER_RUN_ROWS = 4  # up to this many runs get a bar each under the total
 
 
+def _time_column() -> Column:
+    """A time column that is never cut: h:mm:ss whole at any terminal width (the bar gives way)."""
+    return Column(no_wrap=True, min_width=len("0:00:00"))
+
+
 class RunProgress:
     """A live display of runs: `tick()` reads the ledger and updates it; `phase()` adds a counted step."""
 
@@ -32,13 +38,13 @@ class RunProgress:
         runs = {rid: self.ledger.run(rid) for rid in run_ids}
         self.budget = {rid: r["iterations"] * (r["rollouts"] + 1) for rid, r in runs.items()}
         self.bar = Progress(
-            TextColumn("{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TextColumn("{task.fields[status]}"),
-            TimeElapsedColumn(),
+            TextColumn("{task.description}", table_column=Column(no_wrap=True)),
+            BarColumn(bar_width=None, table_column=Column(ratio=1, min_width=4)),
+            MofNCompleteColumn(table_column=Column(no_wrap=True)),
+            TextColumn("{task.fields[status]}", table_column=Column(no_wrap=True)),
+            TimeElapsedColumn(table_column=_time_column()),
             TextColumn("ETA"),
-            TimeRemainingColumn(),
+            TimeRemainingColumn(table_column=_time_column()),
             console=console,
             transient=False,
         )
