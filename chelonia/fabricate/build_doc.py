@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from chelonia.model.body import tie_arm_mm, tie_length_mm
 from chelonia.fabricate.build_hardware import fastener_bom, loads_section, print_section, servo_bom
-from chelonia.fabricate.build_steps import Step, fabrication_steps, fin_swap_steps, folding_steps
-from chelonia.model.spec import CrawlerDesign
+from chelonia.fabricate.build_steps import Step, fabrication_steps, fin_swap_steps, folding_steps, pin_height_mm
+from chelonia.model.spec import CrawlerDesign, StackSpec
 from chelonia.fabricate.fold_files import PNG_FILE
 from chelonia.model.load_check import LoadReport
 from chelonia.model.plan import servo_of
@@ -27,7 +27,7 @@ def _effort_table(render: SheetRender) -> list[str]:
     return rows
 
 
-def _sheet_bom(renders: list[SheetRender], what: str) -> list[str]:
+def _sheet_bom(renders: list[SheetRender], what: str, stack_spec: StackSpec) -> list[str]:
     w, h = renders[0].sheet.size_mm
     stack = renders[0].sheet.stack
     counts: dict[str, int] = {}
@@ -39,7 +39,8 @@ def _sheet_bom(renders: list[SheetRender], what: str) -> list[str]:
         f"- {sheets}, {w:.0f} x {h:.0f} mm, of each layer: "
         + ", ".join(f"{n} x {k} ({thick[k]:g} mm)" for k, n in counts.items()),
         f"- jig: a {w:.0f} x {h:.0f} mm plate of 3-6 mm plywood or MDF and {len(renders[0].sheet.jig)} dowel "
-        f"pins of {renders[0].sheet.jig[0].d:g} mm",
+        f"pins of {renders[0].sheet.jig[0].d:g} mm diameter, {pin_height_mm(stack_spec):g} mm longer than the plate "
+        "is thick",
     ]
 
 
@@ -62,7 +63,7 @@ def laminate_steps(
     groups = {"fins": [f for f, _ in sheet_folders("fins", fins)]}
     if not fin_only:
         groups = {"body": [f for f, _ in sheet_folders("body", body)], **groups}
-    return fabrication_steps(groups), fin_swap_steps(fin_rivets) if fin_only else folding_steps(d, fin_rivets)
+    return fabrication_steps(groups, d.stack), fin_swap_steps(fin_rivets) if fin_only else folding_steps(d, fin_rivets)
 
 
 def build_md(
@@ -90,10 +91,10 @@ def build_md(
         ]
     lines += ["## Bill of materials", ""]
     if fin_only:
-        lines += _sheet_bom(fins, "fin") + fastener_bom(d, loads, fins_only=True) + [""]
+        lines += _sheet_bom(fins, "fin", d.stack) + fastener_bom(d, loads, fins_only=True) + [""]
     else:
         tie = tie_length_mm(d.body.apex_upturn_deg, tie_arm_mm(d))
-        lines += _sheet_bom(body, "body") + _sheet_bom(fins, "fin")
+        lines += _sheet_bom(body, "body", d.stack) + _sheet_bom(fins, "fin", d.stack)
         lines += [
             *servo_bom(d),
             *fastener_bom(d, loads),

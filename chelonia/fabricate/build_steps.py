@@ -3,6 +3,7 @@ so a check (and a property test) can tell that every feature a step names is in 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -13,9 +14,45 @@ from fins import mount
 from hardware.links import link_pattern
 
 if TYPE_CHECKING:
-    from chelonia.model.spec import CrawlerDesign
+    from chelonia.model.spec import CrawlerDesign, StackSpec
 
 SIDES = ("left", "right")
+PLATE_MM = (3.0, 6.0)  # the pin plate's thickness: 3-6 mm plywood or MDF, as the bill of materials asks
+
+
+def pin_height_mm(stack: "StackSpec") -> float:
+    """How far a jig pin stands above the pin plate: no higher than the laminate (the heat press must lie
+    flat on it), through at least half of the top board; the laminate's thickness rounded down to 0.5 mm
+    where that is enough, else to 0.1 mm."""
+    lam = stack.thickness_mm
+    for step in (0.5, 0.1):
+        h = math.floor(lam / step + 1e-9) * step
+        if h >= lam - stack.rigid_mm / 2.0 and h > 0:
+            return round(h, 3)
+    return round(math.floor(lam / 0.01) * 0.01, 3)
+
+
+def pin_lengths_text(stack: "StackSpec") -> str:
+    """The dowel pins' length for the thinnest and thickest pin plate, as BUILD.md gives it."""
+    h = pin_height_mm(stack)
+    lo, hi = PLATE_MM
+    return (
+        f"{lo + h:g} mm long in a {lo:g} mm plate, {hi + h:g} mm in a {hi:g} mm one (plate + {h:g} mm: they stand "
+        f"{h:g} mm above the plate, {stack.thickness_mm - h:.2f} mm below the top of the {stack.thickness_mm:.2f} mm "
+        "laminate, so the heat press lies flat on it)"
+    )
+
+
+def refocus_text(stack: "StackSpec") -> str:
+    """How far the second pass's focus moves: the laminate lies on the pin plate, not on the bed."""
+    lam, board = stack.thickness_mm, stack.rigid_mm
+    lo, hi = PLATE_MM
+    return (
+        f"Re-focus first: the laminate now lies on the pin plate, its top {lo + lam:.2f}-{hi + lam:.2f} mm above "
+        f"the bed (the {lo:g}-{hi:g} mm plate + the {lam:.2f} mm laminate), where a first-pass sheet's top was at "
+        f"most {board:g} mm above it; raise the focus (or lower the bed) by the plate's thickness + "
+        f"{lam - board:.2f} mm, {lo + lam - board:.2f} mm on a {lo:g} mm plate."
+    )
 
 
 @dataclass(frozen=True)
@@ -37,15 +74,17 @@ class Step:
     needs: tuple[Need, ...] = ()
 
 
-def fabrication_steps(groups: dict[str, list[str]]) -> list[Step]:
-    """The laminate's fabrication in order, for the sheets in `groups` (group -> its folders)."""
+def fabrication_steps(groups: dict[str, list[str]], stack: "StackSpec") -> list[Step]:
+    """The laminate's fabrication in order, for the sheets in `groups` (group -> its folders), the pins'
+    length and the second pass's focus from the layers' thicknesses in `stack`."""
     folders = [f for fs in groups.values() for f in fs]
     where = ", ".join(f"`{f}/`" for f in folders)
     plates = ", ".join(f"`{f}/pin-plate.dxf`" for f in folders)
     return [
         Step(
             f"Jig: cut the pin plate ({plates}, the same size as its sheet) from 3-6 mm plywood or MDF and press a "
-            "dowel pin of the jig holes' diameter into each of its holes. Lay it, like every sheet, against the "
+            f"dowel pin of the jig holes' diameter into each of its holes, flush with its underside: {pin_lengths_text(stack)}. "
+            "Lay it, like every sheet, against the "
             "laser bed's origin corner: its pins then stand where the files' `JIG` circles are."
         ),
         Step(
@@ -59,16 +98,19 @@ def fabrication_steps(groups: dict[str, list[str]]) -> list[Step]:
         Step(
             "Adhesive: L2 goes on top of L1, L4 goes under L5; every sheet keeps the side up that it was cut "
             "with, since the jig is keyed (the fifth hole, beside the lower-left pin) and takes no flipped sheet "
-            "or pair. (a) L1 on the pins, L2 on it with its backing paper up; heat-press (85-104 °C); peel the "
-            "paper. (b) L4 on the empty pins first, backing paper down, then L5 on it; heat-press; lift the pair "
-            "off the pins without turning it over and peel the paper from below."
+            "or pair. Which side up: L2, glue side down (onto L1), backing paper up; L4, glue side up (toward "
+            "L5), backing paper down. (a) L1 on the pins, L2 on it with its backing paper up; heat-press "
+            "(85-104 °C); peel the paper. (b) L4 on the empty pins first, backing paper down, then L5 on it; "
+            "heat-press; lift the pair off the pins without turning it over and peel the paper from below."
         ),
         Step(
             "Laminate: L1+L2 on the pins, the polyester L3 on it, then the L4+L5 pair, adhesive down; "
             "heat-press the whole stack."
         ),
         Step(
-            "Second laser pass: lay the pin plate in the laser again, the laminate on its pins, and cut the "
+            "Second laser pass: lay the pin plate in the laser again, the laminate on its pins. "
+            + refocus_text(stack)
+            + " Then cut the "
             "`RELEASE` layer of `pass2-release.dxf`: it cuts through the support bridges and frees the parts "
             "from the web. **Do not cut the `JIG` circles of this file with the pins in place**: they are only "
             "there to line the file up with the pins (the holes were cut in the first pass); cutting them burns "

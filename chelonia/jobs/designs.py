@@ -67,10 +67,7 @@ def build_design(
     fin_tip: tuple[float, float] | None = None,
 ) -> CrawlerDesign:
     d = CrawlerDesign.from_toml(base) if base else CrawlerDesign()
-    if sets:
-        d = d.with_updates(parse_assignments(sets))
-    if fin:
-        d = d.with_fin(fin, root=fin_root, tip=fin_tip)
+    d = d.with_fin_and_updates(fin or None, parse_assignments(sets or []), root=fin_root, tip=fin_tip)
     return validate(d.with_label(label, parent))
 
 

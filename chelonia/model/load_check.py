@@ -112,7 +112,9 @@ def check_loads(d: CrawlerDesign, morphology: Morphology | None = None) -> LoadR
         )
     best = _largest_span_ratio(d)
     bound = f"must be <= {best:g}" if best is not None else "no smaller fin passes either"
-    raise DesignError(f"fin.span_ratio = {d.fin.span_ratio:g}: {why}; {bound} (or choose a stronger servo.profile)")
+    if best is not None and d.fin.shape == "traced":
+        bound += f" (--set fin.span_ratio={best:g} scales the traced fin down)"
+    raise DesignError(f"fin.span_ratio = {d.fin.span_ratio:g}: {why}; {bound}, or choose a stronger servo.profile")
 
 
 def report_pad(d: CrawlerDesign, report: LoadReport) -> None:

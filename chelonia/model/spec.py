@@ -23,6 +23,7 @@ from fins import family, mount
 from fins.library import FAMILY_CLAWS, MAX_SCALLOPS, family_fin, library_fin, outline_from_polygon
 from fins.outline import FinOutline, traced_polygon
 from hardware.profiles import profile
+from laminate.features import RELEASE_MARGIN_MM
 from laminate.materials import Stack, five_layer
 
 SPEC_SCHEMA = 1
@@ -183,7 +184,8 @@ class CutSpec:
     kerf_mm: float = param(
         0.1, "mm", "laser kerf compensated at export (0 leaves it to the laser software)", lo=0, hi=0.5
     )
-    gap_mm: float = param(1.5, "mm", "gap the first pass clears around each part", lo=0.3, hi=5)
+    # lo: a support bridge must reach across the widest release cut it survives (laminate.features)
+    gap_mm: float = param(1.5, "mm", "gap the first pass clears around each part", lo=RELEASE_MARGIN_MM, hi=5)
     support_width_mm: float = param(1.0, "mm", "width of the bridges holding parts until release", lo=0.3, hi=5)
     spacing_mm: float = param(6.0, "mm", "web between neighbouring parts", lo=2, hi=30)
     margin_mm: float = param(15.0, "mm", "sheet border around the parts (holds the jig holes)", lo=8, hi=50)
@@ -374,8 +376,11 @@ class CrawlerDesign:
                 ) from None
         return CrawlerDesign.from_spec(spec, label=self.label, parent=self.parent)
 
-    def with_fin(self, name_or_path: str | Path, **import_options: Any) -> "CrawlerDesign":
-        """The same body with another fin: a library name or a traced outline file."""
+    def with_fin(
+        self, name_or_path: str | Path, span_ratio: float | None = None, **import_options: Any
+    ) -> "CrawlerDesign":
+        """The same body with another fin: a library name or a traced outline file. A traced fin keeps the
+        size it was drawn at (its span / body.width_mm) unless `span_ratio` scales it."""
         spec = self.spec_dict()
         text = str(name_or_path)
         if text in FIN_SHAPES and text not in ("family", "traced"):
@@ -398,11 +403,24 @@ class CrawlerDesign:
             pts[:, 0] -= mount.ROOT_X_MM
             spec["fin"] = {
                 "shape": "traced",
-                "span_ratio": span / self.body.width_mm,
+                "span_ratio": span / self.body.width_mm if span_ratio is None else span_ratio,
                 "family": (),
                 "outline": tuple(float(v) for v in (pts / span).ravel()),
             }
         return CrawlerDesign.from_spec(spec, label=self.label, parent=self.parent)
+
+    def with_fin_and_updates(
+        self, fin: str | Path | None, updates: dict[str, Any], **import_options: Any
+    ) -> "CrawlerDesign":
+        """The `section.name=value` updates, then the fin: the updates win where both speak (a traced fin
+        takes a fin.span_ratio given as its size); DesignError if they name the fin's shape too."""
+        clash = [k for k in updates if k in ("fin.shape", "fin.family", "fin.outline")]
+        if fin is not None and clash:
+            raise DesignError(f"--set {clash[0]}: --fin {fin} chooses the fin already; give one of them")
+        d = self.with_updates(updates) if updates else self
+        if fin is None:
+            return d
+        return d.with_fin(fin, span_ratio=d.fin.span_ratio if "fin.span_ratio" in updates else None, **import_options)
 
     def with_label(self, label: str | None = None, parent: str | None = None) -> "CrawlerDesign":
         return dataclasses.replace(

@@ -17,6 +17,7 @@ from chelonia.model import plan as planview
 from chelonia.model.arm import WALL_FOLD_DEG
 from chelonia.model.body import body_plans, missing_features, part_bounds, sheet_sizes
 from chelonia.model.hinges import hinge_gap_mm
+from chelonia.model.params import section_fields
 from chelonia.model.spec import CrawlerDesign
 from hardware.links import link_pattern
 
@@ -35,13 +36,15 @@ def _check_geometry(d: CrawlerDesign) -> None:
     p = planview.plan(d)
     inner = p.plate.buffer(-planview.EDGE_MM)
     servo = planview.servo_of(d)
-    if not inner.contains(p.servo_left) or p.servo_left.distance(p.servo_right) < planview.CLEARANCE_MM:
+    if p.servo_left.distance(p.servo_right) < planview.CLEARANCE_MM:
         need_w = 2 * (servo.case_x_mm[1] + b.shoulder_inset_mm) + planview.CLEARANCE_MM
         raise DesignError(
             f"body.width_mm = {b.width_mm:g}: too small for two {servo.name} base servos "
             f"{b.shoulder_inset_mm:g} mm inside the edges at x = {b.shoulder_x_mm:g} mm; "
-            f"must be >= {need_w:.0f} mm (or move body.shoulder_x_mm)"
+            f"must be >= {math.ceil(need_w):.0f} mm (or reduce body.shoulder_inset_mm)"
         )
+    if not inner.contains(p.servo_left):
+        raise DesignError(_servo_off_plate(d, servo.name))
     if d.payload.bay_length_mm > 0 and not inner.contains(p.bay):
         x0, y0, x1, y1 = p.bay.bounds
         fits = [L for L in range(0, int(d.payload.bay_length_mm)) if inner.contains(box(x1 - L, y0, x1, y1))]
@@ -99,6 +102,33 @@ def _check_geometry(d: CrawlerDesign) -> None:
             f"{name} = {shown}: {where} would not be cut whole (it needs "
             f"{h.min_ligament_mm:g} mm of material around it){hint}"
         )
+
+
+def _servo_off_plate(d: CrawlerDesign, servo: str) -> str:
+    """Why a base servo does not lie on the plate (planview.EDGE_MM inside its edge), naming the field that
+    puts it there: body.shoulder_inset_mm when the case reaches over the side edge at this shoulder, else
+    body.shoulder_x_mm (the servo runs into the tail's taper or the apex hinge)."""
+    b = d.body
+
+    def fits(inset: float) -> bool:
+        moved = d.with_updates({"body.shoulder_inset_mm": inset})
+        p = planview.plan(moved)
+        inner = p.plate.buffer(-planview.EDGE_MM)
+        return inner.contains(p.servo_left) and p.servo_left.distance(p.servo_right) >= planview.CLEARANCE_MM
+
+    hi = {n: m for n, m, _ in section_fields(type(b))}["shoulder_inset_mm"].hi
+    # the smallest inset, in 0.5 mm steps, that puts the case on the plate
+    least = next((v / 2 for v in range(math.ceil(2 * b.shoulder_inset_mm), int(2 * hi) + 1) if fits(v / 2)), None)
+    if least is not None:
+        return (
+            f"body.shoulder_inset_mm = {b.shoulder_inset_mm:g}: the {servo} base servo's case would reach "
+            f"within {planview.EDGE_MM:g} mm of the plate's side edge at x = {b.shoulder_x_mm:g} mm; "
+            f"must be >= {least:g} mm (or move body.shoulder_x_mm)"
+        )
+    return (
+        f"body.shoulder_x_mm = {b.shoulder_x_mm:g}: the {servo} base servos do not fit on the plate there "
+        f"(they run into the tail's taper or the apex hinge); move them along the body"
+    )
 
 
 # the parameter that places each kind of hole, named when a hole would not be cut whole

@@ -7,6 +7,10 @@ cut square on the line through the root point across the span: a root edge that 
 root-to-tip line may reach up to ROOT_TRIM_MM behind that line, and that sliver is trimmed off; an outline
 reaching further back has its root point elsewhere and is refused. Without a root point the file's axes
 are kept (x along the span) and the root is the middle of the outline's innermost edge.
+
+A file may hold, besides the outline, background or page frames: axis-aligned rectangles that enclose
+every other contour (an SVG's filled background <rect>, a border). They are dropped, outermost first,
+while a contour is left inside them; any other second contour is refused.
 """
 from __future__ import annotations
 
@@ -27,13 +31,41 @@ ROOT_TRIM_MM = 3.0  # a root edge up to this far behind the root line is trimmed
 INNER_EDGE_MM = 2.0  # without a root point: the innermost edge is the outline within this of its min x
 
 
+def is_frame(loop: np.ndarray, others: list[np.ndarray]) -> bool:
+    """A background or page frame: an axis-aligned rectangle (four corners, within CLOSE_TOL_MM) that
+    encloses every other contour."""
+    x0, y0 = loop.min(axis=0)
+    x1, y1 = loop.max(axis=0)
+    on_edge = np.minimum(np.minimum(abs(loop[:, 0] - x0), abs(loop[:, 0] - x1)),
+                         np.minimum(abs(loop[:, 1] - y0), abs(loop[:, 1] - y1)))
+    rect = box(x0, y0, x1, y1)
+    return (bool(np.all(on_edge <= CLOSE_TOL_MM)) and Polygon(loop).is_valid
+            and abs(Polygon(loop).area - rect.area) <= CLOSE_TOL_MM * rect.length
+            and all(rect.contains(Polygon(o)) for o in others))
+
+
+def fin_loops(drawing: Drawing) -> list[np.ndarray]:
+    """The drawing's closed contours without background or page frames (`is_frame`), when a contour is
+    left inside them: a traced outline is often drawn over a filled <rect> or inside a border."""
+    loops = list(drawing.loops)
+    while len(loops) > 1:
+        frames = [i for i, loop in enumerate(loops) if is_frame(loop, loops[:i] + loops[i + 1:])]
+        if not frames:
+            break
+        loops.pop(frames[0])
+    return loops
+
+
 def outline_polygon(drawing: Drawing, tolerance_mm: float) -> Polygon:
-    """The drawing's one closed contour as a simple counter-clockwise polygon, simplified to `tolerance_mm`."""
+    """The drawing's one closed contour as a simple counter-clockwise polygon, simplified to `tolerance_mm`;
+    a rectangle enclosing the other contours (a background or page frame) is not counted."""
     if not drawing.loops:
         raise OutlineError(drawing.leftover or "no closed outline in the file")
-    if len(drawing.loops) != 1:
-        raise OutlineError(f"{len(drawing.loops)} closed contours; the file must hold the fin outline alone")
-    pts = drawing.loops[0]
+    loops = fin_loops(drawing)
+    if len(loops) != 1:
+        raise OutlineError(f"{len(loops)} closed contours; the file must hold the fin outline alone (a rectangle "
+                           f"around all the others, a background or page frame, is ignored)")
+    pts = loops[0]
     keep = np.r_[True, np.hypot(*np.diff(pts, axis=0).T) > 1e-9]
     pts = pts[keep]
     if len(pts) > 1 and np.hypot(*(pts[0] - pts[-1])) <= CLOSE_TOL_MM:
