@@ -17,7 +17,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Iterable
 
-from chelonia.jobs.codesign import Study, create_study
+from chelonia.jobs.codesign import Study, create_study, open_storage
 from chelonia.errors import UserError
 from chelonia.jobs.cluster import connect as connect_cluster
 from chelonia.present.comparison import resolve
@@ -59,10 +59,7 @@ def design(
     `updates`: {"body.width_mm": 140, ...}; `base`: a TOML design file to start from. A design
     registered before keeps its first label and parent (change them with `relabel`)."""
     d = CrawlerDesign.from_toml(Path(base)) if base else CrawlerDesign()
-    if updates:
-        d = d.with_updates(updates)
-    if fin is not None:
-        d = d.with_fin(fin, **fin_options)
+    d = d.with_fin_and_updates(fin, updates or {}, **fin_options)
     d = d.with_label(label, _tag(parent) if parent is not None else None)
     with Ledger(writable_home(home)) as ledger:
         made = new_design(ledger, d, force=force)
@@ -132,11 +129,14 @@ def codesign(
     home: str | Path | None = None,
     pareto: str | None = None,
     scheduler: str | None = None,
+    storage: str | None = None,
 ) -> dict[str, Any]:
     """Co-design fin and gait from design `d` (as `chelonia codesign`), or continue the study `resume`.
     Returns the study: its settings, candidates (params, tag, score, stderr, reason, runs, secondary)
-    and the best (and its Pareto front when `pareto` names secondary objectives, e.g. "mass,torque")."""
+    and the best (and its Pareto front when `pareto` names secondary objectives, e.g. "mass,torque"), and the
+    Optuna storage the study is mirrored in (`storage`, an RDB URL; default sqlite:///HOME/studies/optuna.sqlite)."""
     root = writable_home(home)
+    open_storage(storage, root)
     study_id = resume or create_study(
         root,
         _tag(d),
@@ -151,8 +151,8 @@ def codesign(
         list(vary or []),
         pareto,
     )
-    st = Study(root, study_id, workers, scheduler=scheduler)
-    return study_json(st.row, st.continue_())
+    st = Study(root, study_id, workers, scheduler=scheduler, storage=storage)
+    return {**study_json(st.row, st.continue_()), "storage": st.storage_url}
 
 
 def evaluate(

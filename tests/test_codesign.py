@@ -137,6 +137,17 @@ def test_a_small_study_end_to_end_kill_9_and_resume_is_bit_identical(start):
     assert here_json(home, "studies", listed["study"])["status"] == "finished"
     again = here_json(home, "codesign", "--resume", listed["study"])  # nothing left to do
     assert essence(again) == essence(fresh)
+    # the Optuna mirror of the killed and resumed study holds what the uninterrupted one's holds
+    assert mirrored(home, listed["study"]) == mirrored(fresh_home, fresh["study"])
+    assert again["storage"] == codesign.default_storage(home)
+
+
+def mirrored(home, study_id, storage=None) -> list[tuple]:
+    """The study as `optuna.load_study` gives it: per trial its number, state, value, params and tag."""
+    import optuna
+
+    st = optuna.load_study(study_name=study_id, storage=storage or codesign.default_storage(home))
+    return [(t.number, t.state.name, t.value, t.params, t.user_attrs["tag"]) for t in st.trials]
 
 
 def test_a_candidate_whose_design_fails_a_check_is_recorded_with_the_message_and_learns_nothing(start, monkeypatch):
@@ -224,6 +235,50 @@ def test_the_python_api_runs_a_study_and_a_finished_study_resumes_to_itself(star
     assert chelonia.codesign(resume=study["study"], home=home)["candidates"] == study["candidates"]
     code, _, err = run_here("studies", "--out", str(home / "other"), home=home)
     assert code == 2 and "--out: name the STUDY" in err and not (home / "other").exists()
+
+
+def test_a_finished_study_loads_in_optuna_with_every_candidate_and_its_score(start, tmp_path):
+    import optuna
+
+    import chelonia
+
+    copy, tag = start
+    home = copy()
+    url = f"sqlite:///{tmp_path / 'elsewhere.db'}"
+    study = chelonia.codesign(tag, budget=3, sessions=1, iterations=2, rollouts=4, seed=6, home=home,
+                              vary=["fin.span_ratio=0.4:0.9"], storage=url)
+    assert study["storage"] == url
+    loaded = optuna.load_study(study_name=study["study"], storage=url)
+    assert loaded.direction == optuna.study.StudyDirection.MAXIMIZE
+    cands = study["candidates"]
+    assert [t.number for t in loaded.trials] == [c["n"] for c in cands] == [0, 1, 2]
+    for t, c in zip(loaded.trials, cands):
+        assert t.params == c["params"] and t.user_attrs["tag"] == c["tag"] and t.user_attrs["reason"] == c["reason"]
+        if c["score"] is None:
+            assert t.state == optuna.trial.TrialState.FAIL and t.value is None
+        else:
+            assert t.state == optuna.trial.TrialState.COMPLETE and t.value == c["score"]
+            assert t.user_attrs["stderr"] == c["stderr"] and t.user_attrs["scores"] == c["scores"]
+    assert any(c["score"] is None for c in cands) and any(c["score"] is not None for c in cands)
+    assert loaded.user_attrs["chelonia_spec"]["budget"] == 3
+    frame = loaded.trials_dataframe()
+    assert len(frame) == 3 and "params_fin.span_ratio" in frame.columns
+    # a resume rebuilds the mirror from the ledger: a stale trial left in it is gone
+    loaded.ask()
+    chelonia.codesign(resume=study["study"], home=home, storage=url)
+    assert mirrored(home, study["study"], url) == [
+        (c["n"], "COMPLETE" if c["score"] is not None else "FAIL", c["score"], c["params"], c["tag"]) for c in cands
+    ]
+    # and the default storage lives in the home's studies folder
+    assert not (home / "studies" / "optuna.sqlite").exists()
+
+
+def test_a_storage_that_does_not_open_is_one_line_and_no_study(start):
+    copy, tag = start
+    home = copy()
+    code, _, err = run_here("codesign", tag, "--budget", "1", "--storage", "nosuchdb://x", home=home)
+    assert code == 2 and err.startswith("error: --storage nosuchdb://x") and len(err.strip().splitlines()) == 1
+    assert rows(home, "studies") == 0
 
 
 def test_the_report_has_fins_a_d_and_the_winner_on_fresh_seeds_learned_once_and_its_files(start, monkeypatch):

@@ -34,6 +34,12 @@ def codesign_cmd(
     workers: int = typer.Option(1, "--workers", help="local worker processes"),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:port)"),
     resume: Optional[str] = typer.Option(None, "--resume", help="continue an interrupted study"),
+    storage: Optional[str] = typer.Option(
+        None,
+        "--storage",
+        help="Optuna storage URL the study is mirrored in, for optuna.load_study and optuna-dashboard "
+        "(default sqlite:///HOME/studies/optuna.sqlite)",
+    ),
     json_out: bool = JSON,
 ) -> None:
     """Co-design fin and gait: propose fins of the smooth family, learn each one's gait, keep the best.
@@ -56,6 +62,7 @@ def codesign_cmd(
             study_id = studies.study(led, resume)["id"]
     elif not tag:
         raise UserError("codesign: name the design TAG to start from (see `chelonia design list`) or --resume STUDY")
+    codesign.open_storage(storage, home)  # the storage opens before a study is recorded
     if scheduler:  # the cluster answers before a study is recorded; each candidate's runs connect again
         connect_cluster(scheduler).close()
     if not resume:
@@ -82,7 +89,10 @@ def codesign_cmd(
         display=lambda ids: run_progress(home, ids, json_out, "codesign"),
         on_candidate=announce,
         scheduler=scheduler,
+        storage=storage,
     )
+    if shown:
+        err_console.print(f"optuna storage {st.storage_url} (study name {study_id})", highlight=False, soft_wrap=True)
     try:
         cands = st.continue_()
     except KeyboardInterrupt as e:
@@ -91,7 +101,7 @@ def codesign_cmd(
         )
         raise typer.Exit(getattr(e, "exit_code", 130))
     if json_out:
-        print_json(study_json(st.row, cands))
+        print_json({**study_json(st.row, cands), "storage": st.storage_url})
     else:
         console.print(markdown(st.row, cands), highlight=False, markup=False)
 

@@ -11,11 +11,19 @@ design: rendered, checked and tagged by `new_design`, parented on the best candi
 the message and costs no learning. Its runs are ordinary ledger runs, sessions x environments, with
 the study's seeds (the same seeds for every candidate).
 
-Reproducible and resumable: the sampler is seeded and lives in memory; a study continues by
-replaying its recorded candidates into a fresh sampler (ask, check the parameters are the recorded
-ones, tell the recorded score), which leaves the sampler exactly where the uninterrupted study had
-it. A candidate is recorded once, in one transaction, when its score is known; the runs of a
-candidate interrupted while learning are found again by design, environment and seed and resumed.
+Reproducible and resumable: the sampler is seeded; a study continues by replaying its recorded
+candidates into a fresh sampler (ask, check the parameters are the recorded ones, tell the recorded
+score), which leaves the sampler exactly where the uninterrupted study had it. A candidate is recorded
+once, in one transaction, when its score is known; the runs of a candidate interrupted while learning
+are found again by design, environment and seed and resumed.
+
+The ledger is the study's record; the Optuna study is its mirror in an Optuna storage (an RDB URL,
+by default `sqlite:///HOME/studies/optuna.sqlite`), named by the study id, so that `optuna.load_study`,
+`trials_dataframe()` and optuna-dashboard see every candidate: trial n is candidate n, COMPLETE with its
+score or FAIL when infeasible, its tag, standard error, reason and per-medium scores as user attributes.
+Each time a study runs (new or resumed) its mirror is rebuilt from the ledger: deleted, created afresh
+and filled by the replay, so a mirror left behind by a killed process (a trial still RUNNING) or
+written by another version never steers the sampler.
 """
 
 from __future__ import annotations
@@ -194,6 +202,31 @@ def startup_trials(budget: int) -> int:
     return max(1, min(10, budget // 4))
 
 
+STORAGE_FILE = Path("studies") / "optuna.sqlite"
+
+
+def default_storage(home: Path) -> str:
+    """The Optuna storage of the home's studies: a SQLite file in its studies folder."""
+    return f"sqlite:///{(Path(home) / STORAGE_FILE).resolve()}"
+
+
+def open_storage(url: str | None, home: Path) -> optuna.storages.BaseStorage:
+    """The Optuna storage at `url` (default_storage(home) when None); UserError naming --storage if it cannot
+    be opened."""
+    url = url or default_storage(home)
+    if url == default_storage(home):
+        (Path(home) / STORAGE_FILE).parent.mkdir(parents=True, exist_ok=True)
+    try:
+        return optuna.storages.RDBStorage(
+            url, engine_kwargs={"connect_args": {"timeout": 30}} if url.startswith("sqlite") else None
+        )
+    except Exception as e:  # SQLAlchemy raises its own errors for a bad URL, a missing driver, a refused server
+        reason = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise UserError(
+            f"--storage {url}: not an Optuna storage that opens ({reason}); e.g. sqlite:///study.db"
+        ) from None
+
+
 def study_id_for(spec: dict[str, Any]) -> str:
     salt = json.dumps(spec, sort_keys=True) + str(time.time_ns())
     return f"cd-{spec['tag'][:6]}-{hashlib.sha256(salt.encode()).hexdigest()[:6]}"
@@ -222,6 +255,7 @@ class Study:
         display: Callable[[list[str]], Any] | None = None,
         on_candidate: Callable[[Candidate], None] | None = None,
         scheduler: str | None = None,
+        storage: str | None = None,
     ):
         check_count("--workers", workers)
         self.home = Path(home)
@@ -235,10 +269,20 @@ class Study:
         self.spec = self.row["spec"]
         self.dists = distributions(dimensions(self.spec))
         optuna.logging.set_verbosity(optuna.logging.WARNING)
+        self.storage_url = storage or default_storage(self.home)
+        self.storage = open_storage(storage, self.home)
+        try:  # the mirror is rebuilt from the ledger (see the module's docstring)
+            optuna.delete_study(study_name=study_id, storage=self.storage)
+        except KeyError:
+            pass
         self.optuna = optuna.create_study(
+            study_name=study_id,
+            storage=self.storage,
             direction="maximize",
             sampler=optuna.samplers.TPESampler(n_startup_trials=self.spec["startup_trials"], seed=self.spec["seed"]),
         )
+        self.optuna.set_user_attr("chelonia_spec", self.spec)
+        self.optuna.set_user_attr("ledger", str((self.home / "chelonia.sqlite").resolve()))
         start = self._start_params()
         if start is not None:
             self.optuna.enqueue_trial(start)
@@ -282,6 +326,17 @@ class Study:
         self._tell(trial, c)
 
     def _tell(self, trial: optuna.Trial, c: Candidate) -> None:
+        for key, value in (
+            ("candidate", c.n),
+            ("tag", c.tag),
+            ("parent", c.parent),
+            ("stderr", c.stderr),
+            ("reason", c.reason),
+            ("runs", list(c.runs)),
+            ("scores", {env: list(v) for env, v in c.scores.items()}),
+            ("secondary", dict(c.secondary)),
+        ):
+            trial.set_user_attr(key, value)
         if c.feasible:
             self.optuna.tell(trial, c.score)
         else:
