@@ -3,9 +3,15 @@
 
 Angles are converted to raw units here, per servo profile (the SDK's "easy" layer declares the
 wrong range for the XL-320): raw = centre + sign * (angle + offset) / degrees_per_unit.
+
+The bus logs to the `hardware.servo` logger: opening and closing the port and torque-off at INFO, a
+status packet asked for again and every failed transaction at WARNING, and each transaction (servo,
+instruction, register, value, result) at DEBUG, so a session's bus traffic can be read afterwards
+(`chelonia -vv ...` or `--log-file`).
 """
 from __future__ import annotations
 
+import logging
 import math
 import termios
 import threading
@@ -19,6 +25,8 @@ DEFAULT_IDS = (1, 2, 3, 4)  # servo IDs in joint order
 BROADCAST_ID = 0xFE  # every servo on the bus; a broadcast WRITE gets no status packet (ROBOTIS e-Manual)
 ADAPTER_LATENCY_MS = 16.0  # the USB adapter's latency timer: 16 ms, the U2D2's (FTDI) default
 RETRIES = 2  # a lost or corrupted status packet is asked for again this many times before it is a fault
+
+log = logging.getLogger(__name__)
 
 
 class BusError(RuntimeError):
@@ -112,6 +120,8 @@ class ServoBus:
                            f"stop it or choose another port") from None
         self.port = port
         self.packet = PacketHandler(self.profile.protocol)
+        log.info("bus %s open at %d baud: %s, protocol %g, servo ids %s", self.port_name, self.baud,
+                 self.profile.name, self.profile.protocol, ",".join(map(str, self.ids)))
         return self
 
     def _open_problem(self, e: Exception) -> str:
@@ -133,6 +143,7 @@ class ServoBus:
         if self.port is not None:
             self.port.closePort()
             self.port = None
+            log.info("bus %s closed", self.port_name)
 
     def __enter__(self) -> "ServoBus":
         return self if self.port is not None else self.connect()
@@ -146,12 +157,15 @@ class ServoBus:
 
         if result != COMM_SUCCESS:
             self.errors += 1
+            log.warning("servo %d: %s: %s (%d failed in a row)", servo_id, what, self.packet.getTxRxResult(result),
+                        self.errors)
             raise BusError(f"servo {servo_id}: {what}: {self.packet.getTxRxResult(result)}")
         self.errors = 0
         if self.profile.protocol == 2.0 and error & 0x80:
             self.alerts.add(servo_id)  # hardware error status is set; read it with state()
             error &= 0x7F
         if error:
+            log.warning("servo %d: %s: error byte %#04x", servo_id, what, error)
             raise ServoFault(f"servo {servo_id}: {what}: {self.packet.getRxPacketError(error)} (error byte {error:#04x})")
 
     def _asked(self, transaction, *args) -> tuple:
@@ -160,28 +174,36 @@ class ServoBus:
         asking once. A fault that persists reaches _check."""
         from dynamixel_sdk import COMM_RX_CORRUPT, COMM_RX_TIMEOUT
 
-        for _ in range(RETRIES + 1):
+        for attempt in range(RETRIES + 1):
             with self.lock:
                 out = transaction(self.port, *args)
             if out[-2] not in (COMM_RX_TIMEOUT, COMM_RX_CORRUPT):
                 break
+            if attempt < RETRIES:
+                log.warning("servo %s: %s: status packet %s, asking again (%d of %d)", args[0], transaction.__name__,
+                            "lost" if out[-2] == COMM_RX_TIMEOUT else "corrupt", attempt + 1, RETRIES)
         return out
 
     def ping(self, servo_id: int) -> int:
         """The servo's model number."""
         model, result, error = self._asked(self.packet.ping, servo_id)
+        log.debug("servo %d: ping -> model %s (result %d, error %#04x)", servo_id, model, result, error)
         self._check(servo_id, "ping", result, error)
         return model
 
     def read(self, servo_id: int, addr: int, size: int) -> int:
         fn = {1: self.packet.read1ByteTxRx, 2: self.packet.read2ByteTxRx, 4: self.packet.read4ByteTxRx}[size]
         value, result, error = self._asked(fn, servo_id, addr)
+        log.debug("servo %d: read %d (%d bytes) -> %s (result %d, error %#04x)", servo_id, addr, size, value, result,
+                  error)
         self._check(servo_id, f"read {addr}", result, error)
         return value
 
     def write(self, servo_id: int, addr: int, value: int, size: int) -> None:
         fn = {1: self.packet.write1ByteTxRx, 2: self.packet.write2ByteTxRx, 4: self.packet.write4ByteTxRx}[size]
         result, error = self._asked(fn, servo_id, addr, int(value))
+        log.debug("servo %d: write %d (%d bytes) <- %d (result %d, error %#04x)", servo_id, addr, size, int(value),
+                  result, error)
         self._check(servo_id, f"write {addr}", result, error)
 
     # the robot's needs ----------------------------------------------------------------------------
@@ -198,6 +220,7 @@ class ServoBus:
         turns every servo off at once, then each servo is told again; errors are swallowed."""
         if self.port is None:
             return
+        log.info("bus %s: torque off, every servo", self.port_name)
         held = self.lock.acquire(timeout=0.2)  # a hung transaction does not keep the torque on
         try:
             self.port.is_using = False  # an interrupted transaction would leave the SDK's port busy for good
@@ -236,8 +259,11 @@ class ServoBus:
                 raise BusError(f"servo {i}: sync write: cannot add goal {value}")
         with self.lock:
             result = group.txPacket()
+        log.debug("sync write %d: goals %s (result %d)", self.table.goal_position,
+                  " ".join(f"{i}={int(v)}" for i, v in zip(self.ids, np.asarray(raw, dtype=int))), result)
         if result != COMM_SUCCESS:
             self.errors += 1
+            log.warning("sync write: %s (%d failed in a row)", self.packet.getTxRxResult(result), self.errors)
             raise BusError(f"sync write: {self.packet.getTxRxResult(result)}")
         self.errors = 0
 

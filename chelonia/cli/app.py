@@ -19,7 +19,7 @@ except ImportError:
 
 from typer.core import TyperOption
 
-from chelonia.cli import codesign, compare, demo, design, evaluate, hardware, learn
+from chelonia.cli import codesign, compare, demo, design, evaluate, export, hardware, learn, logs
 from chelonia.cli.common import STATE
 from chelonia.cli.output import console, error_line
 from chelonia.errors import Stopped, UserError
@@ -29,9 +29,9 @@ _value_type = TyperOption.display_type_rich
 
 
 def _flag_type(self: TyperOption, ctx) -> str | None:
-    """No type after a flag in the rich help: a flag takes no value (typer 0.2x shows `<bool>` there,
-    its plain help shows nothing)."""
-    return None if self.is_flag else _value_type(self, ctx)
+    """No type after a flag (or a counted flag, -vv) in the rich help: it takes no value (typer 0.2x shows
+    `<bool>` there, its plain help shows nothing)."""
+    return None if self.is_flag or self.count else _value_type(self, ctx)
 
 
 TyperOption.display_type_rich = _flag_type  # type: ignore[method-assign]
@@ -46,10 +46,12 @@ design_app = typer.Typer(no_args_is_help=True, help="Generate and inspect tagged
 fin_app = typer.Typer(no_args_is_help=True, help="The fin library.")
 hardware_app = typer.Typer(no_args_is_help=True, help="The real robot: servos and camera.")
 policy_app = typer.Typer(no_args_is_help=True, help="Learned policies as files.")
+export_app = typer.Typer(no_args_is_help=True, help="The ledger's records as files for other tools.")
 app.add_typer(design_app, name="design")
 app.add_typer(fin_app, name="fin")
 app.add_typer(hardware_app, name="hardware")
 app.add_typer(policy_app, name="policy")
+app.add_typer(export_app, name="export")
 design_app.command("new")(design.design_new)
 design_app.command("label")(design.design_label)
 design_app.command("list")(design.design_list)
@@ -63,6 +65,7 @@ app.command("codesign")(codesign.codesign_cmd)
 app.command("studies")(codesign.studies_cmd)
 app.command("eval")(evaluate.eval_cmd)
 policy_app.command("export")(evaluate.policy_export)
+export_app.command("runs")(export.export_runs)
 app.command("play")(evaluate.play_cmd)
 app.command("compare")(compare.compare_cmd)
 app.command("demo")(demo.demo_cmd)
@@ -81,8 +84,20 @@ def _global(
     version: bool = typer.Option(
         False, "--version", is_eager=True, callback=_print_version, help="print the version and exit"
     ),
+    verbose: int = typer.Option(
+        0,
+        "-v",
+        "--verbose",
+        count=True,
+        show_default=False,
+        help="log to stderr: -v runs and the robot's bus, -vv every bus packet",
+    ),
+    log_file: Optional[Path] = typer.Option(
+        None, "--log-file", help="append the debug log (a robot session's bus traffic and all) to this file"
+    ),
 ) -> None:
     STATE["home"] = home
+    logs.configure(verbose, log_file)
 
 
 STOPPED_BY: list[int] = []  # the stop signal this process received, if any
@@ -145,6 +160,8 @@ def run(args: list[str]) -> int:
         where = f"{e.filename}: " if e.filename else ""
         error_line(f"{where}{e.strerror or e}")
         return 2
+    finally:
+        logs.reset()
 
 
 def main() -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import math
 import os
 from dataclasses import dataclass
@@ -17,6 +18,8 @@ from chelonia.store.ledger import Ledger
 
 if TYPE_CHECKING:
     from chelonia.fabricate.render import Rendered
+
+log = logging.getLogger(__name__)
 
 
 def parse_assignments(items: list[str]) -> dict[str, str]:
@@ -113,6 +116,7 @@ def new_design(ledger: Ledger, d: CrawlerDesign, force: bool = False) -> NewDesi
     from chelonia.fabricate.render import render  # the whole cut-file toolchain: only when a design is made
 
     rendered = render(d, ledger.home, force=force, body_unchanged_from=same)
+    log.info("design %s (%s fin) rendered to %s", d.tag, d.fin.shape, rendered.folder)
     ledger.add_design(
         d.tag, d.body_tag, d.label, d.parent, d.to_json()["spec"], d.fin.shape, str(rendered.folder), rendered.artifacts
     )

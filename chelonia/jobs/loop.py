@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import time
 from dataclasses import dataclass
@@ -32,6 +33,8 @@ from chelonia.jobs.envs import ENVIRONMENTS, make
 from chelonia.model.morphology import morphology_of
 from learning.sim.crawler import SIM_VERSION, VERSIONS, SimConfig
 from learning.runner import IterationRecord, MemoryLog, RolloutRecord, Runner, RunSpec, policy_for
+
+log = logging.getLogger(__name__)
 
 LIMITS = {
     "--iterations": (1, 10_000),
@@ -298,10 +301,27 @@ def execute_run(
                 protocol.set_log_dir(env, _run_options(home, row, None)["log_dir"])
             try:
                 spec = RunSpec(row["algo"], dict(row["config"]), row["iterations"], row["rollouts"], row["seed"])
+                done = len(ledger.iterations(run_id))
+                log.info(
+                    "run %s: %s on %s, %d of %d iterations done",
+                    run_id,
+                    row["algo"],
+                    row["env"],
+                    done,
+                    row["iterations"],
+                )
+
+                def logged(rec: IterationRecord) -> None:
+                    shown = f"{rec.mean_reward:.2f} cm" if rec.mean_reward is not None else "invalid"
+                    log.info("run %s: iteration %d done, mean policy %s", run_id, rec.k, shown)
+                    if on_iteration is not None:
+                        on_iteration(rec)
+
                 Runner(
-                    spec, env, LedgerLog(ledger, run_id, own.owner), policy_for(env, dict(row["config"])), on_iteration
+                    spec, env, LedgerLog(ledger, run_id, own.owner), policy_for(env, dict(row["config"])), logged
                 ).run()
                 own.finished(run_id)
+                log.info("run %s: finished", run_id)
             finally:
                 if built:
                     protocol.close(env)
