@@ -96,7 +96,7 @@ def rollout_rows(
                 "reward": t["reward"],
                 "valid": bool(t["valid"]),
                 "reason": t["reason"],
-                "created": datetime.datetime.fromtimestamp(t["created"], datetime.timezone.utc).isoformat(),
+                "created": datetime.datetime.fromtimestamp(t["created"], datetime.UTC).isoformat(),
             }
             for key, value in sorted(t["info"].items()):
                 kind = _kind(value)
