@@ -15,8 +15,9 @@ LIBRARIES = ("laminate", "fins", "hardware", "learning")
 # what each library may import of the others (DESIGN.md: fins -> laminate; hardware -> learning for the protocol)
 LIBRARY_USES = {"laminate": set(), "learning": set(), "fins": {"laminate"}, "hardware": {"learning"}}
 # chelonia from the top down: the faces (the package, `python -m chelonia`, the public names chelonia.design,
-# chelonia.api and chelonia.render), the rooms, and the base every room may use
-FACES = ("chelonia", "chelonia.__main__", "chelonia.design", "chelonia.api", "chelonia.render")
+# chelonia.api and chelonia.render, the Gymnasium environments chelonia.gym), the rooms, and the base every room
+# may use
+FACES = ("chelonia", "chelonia.__main__", "chelonia.design", "chelonia.api", "chelonia.render", "chelonia.gym")
 ROOMS = ("cli", "present", "jobs", "fabricate", "store", "model")
 BASE = ("chelonia.errors", "chelonia.version", "chelonia.markdown_text")
 
