@@ -92,8 +92,9 @@ def test_the_sdist_carries_the_tests_their_helpers_and_golden_data(dist):
     (sdist,) = out.glob("chelonia-*.tar.gz")
     with tarfile.open(sdist) as tar:
         names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
-    wanted = [p for p in tracked("tests", "LICENSE", "docs", ".ci", "Makefile", "README.md")]
+    wanted = [p for p in tracked("tests", "LICENSE", "docs", ".ci", "Makefile", "README.md", "examples")]
     assert "tests/golden/default.json" in wanted and "tests/hardware_world.py" in wanted
+    assert "examples/gym_cma.py" in wanted
     assert [p for p in wanted if p not in names] == []
 
 
