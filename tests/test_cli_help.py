@@ -37,6 +37,10 @@ def test_no_type_is_shown_after_a_flag_and_values_keep_theirs(path):
     assert re.search(r"--help\s+Show this message", text), text
 
 
+def test_square_brackets_in_help_are_shown_not_read_as_markup():
+    assert "chelonia[export]" in help_text(("export", "runs"), width=140)
+
+
 def test_options_that_take_a_value_still_show_its_type():
     text = help_text(("learn",))
     assert re.search(r"--iterations\s+<int>", text) and re.search(r"--dry-run\s+hardware:", text), text
@@ -57,10 +61,13 @@ def test_every_option_and_argument_says_what_it_is_for():
     assert re.search(r"--repeats\s+<int>\s+\w", help_text(("eval",)))
 
 
-def test_each_command_is_listed_with_a_whole_first_paragraph():
+def test_each_command_is_listed_with_a_whole_first_paragraph_and_no_paragraph_is_broken():
+    import inspect
+
     for path, cmd in commands():
-        short = (cmd.help or "").strip().split("\n\n")[0]
-        assert short and "\n" not in short and short.endswith("."), (path, short)
+        paragraphs = inspect.cleandoc(cmd.help or "").split("\n\n")
+        assert paragraphs[0] and paragraphs[0].endswith("."), (path, paragraphs[0])
+        assert [p for p in paragraphs if "\n" in p] == [], path  # the rich help keeps a paragraph's line breaks
     listing = help_text((), width=80)
     assert "learn each\n" not in listing and "one's gait, keep the best." in listing.replace("\n│", " ")
 

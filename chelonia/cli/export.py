@@ -16,15 +16,14 @@ def export_runs(
     runs: Optional[list[str]] = typer.Argument(None, help="run ids (or unique prefixes); default every run"),
     csv_path: Optional[Path] = typer.Option(None, "--csv", help="write the table as CSV to this file"),
     parquet_path: Optional[Path] = typer.Option(
-        None, "--parquet", help="write the table as Parquet to this file (needs pyarrow: chelonia[export])"
+        None, "--parquet", help="write the table as Parquet to this file (needs pyarrow: chelonia\\[export])"
     ),
     design: Optional[str] = typer.Option(None, "--design", help="only the runs of this design (tag or prefix)"),
     json_out: bool = JSON,
 ) -> None:
     """Every rollout of the runs as a table (CSV or Parquet): run, design, env, algo, iteration, reward, valid.
 
-    One row per rollout attempt, with the run's settings, the co-design candidate it learned for, and the
-    numbers the environment reported (distance, energy, torque share, ...); see chelonia.jobs.exports."""
+    A row per rollout attempt, with its run's settings and what the environment reported (README, "Tables")."""
     from chelonia.jobs.exports import rollout_rows, write_csv, write_parquet
 
     if csv_path is None and parquet_path is None:

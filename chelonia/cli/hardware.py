@@ -39,9 +39,7 @@ def hardware_check(
 ) -> None:
     """Check the robot (servos, limits, temperatures, voltages, marker, reset) and write its robot file.
 
-    Pings the four servos, reads their limits, temperatures and voltages, finds the marker in a frame and
-    tries the reset; if all is well, writes the robot file that learning and evaluation then use. Exit 1
-    if not."""
+    If all is well, learning and evaluation then use that robot file. Exit 1 if not."""
     from chelonia.jobs.robot import ROBOT_FILE, cli_values, options_of, robot_values
     from hardware.check import check_robot
     from hardware.options import write_robot_file
