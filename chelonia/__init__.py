@@ -11,9 +11,14 @@ The three jobs in a few lines (see chelonia.api):
 from __future__ import annotations
 
 import importlib
+import logging
 from typing import Any
 
 from chelonia.version import __version__
+
+logging.getLogger(__name__).addHandler(
+    logging.NullHandler()
+)  # logs show only where the CLI (-v, --log-file) or the caller configures them
 
 API = (
     "codesign",

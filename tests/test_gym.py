@@ -73,8 +73,12 @@ def test_an_invalid_trial_gets_the_invalid_reward_and_says_why(monkeypatch):
         gym.make("chelonia/Poppy-v0", invalid_reward=float("nan"))
 
 
-def test_a_design_by_tag_or_folder(design_home):
-    home, tag = design_home
+def test_a_design_by_tag_or_folder(design_home, tmp_path):
+    import shutil
+
+    source, tag = design_home
+    home = tmp_path / "home"
+    shutil.copytree(source, home)
     by_tag = gym.make("chelonia/Poppy-v0", design=tag[:6], home=home).unwrapped
     by_folder = gym.make("chelonia/Poppy-v0", design=home / "designs" / tag).unwrapped
     assert by_tag.design.tag == by_folder.design.tag == tag

@@ -27,7 +27,11 @@ def test_nothing_is_logged_without_the_options_and_v_shows_a_runs_steps(design_h
     assert [line.split(": ", 1)[0].split()[-2:] for line in lines] == [["INFO", "chelonia.jobs.loop"]] * 3
     assert "0 of 1 iterations done" in lines[0] and "iteration 0 done, mean policy" in lines[1]
     assert lines[2].endswith(": finished")
-    assert logging.getLogger("chelonia").handlers == []  # the subprocess's, not ours: ours untouched
+    assert only_null_handlers()  # the subprocess's, not ours: ours untouched
+
+
+def only_null_handlers() -> bool:
+    return all(isinstance(h, logging.NullHandler) for n in logs.LOGGERS for h in logging.getLogger(n).handlers)
 
 
 def test_a_log_file_keeps_the_robot_sessions_bus_traffic_at_debug(tmp_path, home):
@@ -88,4 +92,16 @@ def test_configure_installs_on_our_loggers_only_and_reset_takes_them_away(tmp_pa
     finally:
         logs.reset()
     assert "DEBUG learning.runner: hello" in (tmp_path / "x.log").read_text()
-    assert all(logging.getLogger(n).handlers == [] for n in logs.LOGGERS)
+    assert only_null_handlers()
+
+
+def test_without_the_options_a_warning_of_the_bus_reaches_no_terminal(capfd):
+    pytest.importorskip("dynamixel_sdk")
+    from hardware.emulator import ServoEmulator
+    from hardware.profiles import profile
+    from hardware.servo import ServoBus
+
+    with ServoEmulator() as emu, ServoBus(emu.port, profile("xl320")) as bus:
+        emu.corrupt(3, packets=1)
+        assert bus.ping(3) == 350
+    assert "asking again" not in capfd.readouterr().err  # not through logging's last-resort handler either

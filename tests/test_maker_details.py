@@ -55,7 +55,10 @@ def test_the_users_span_ratio_wins_over_the_traced_size(big_fin):
     d = build_design(fin=str(big_fin))
     with pytest.raises(DesignError) as e:
         check_loads(d)
-    m = re.search(r"must be <= ([0-9.]+) \(--set fin\.span_ratio=\1 scales the traced fin down\)", str(e.value))
+    m = re.search(
+        r"must be <= ([0-9.]+) \(or choose a stronger servo\.profile; --set fin\.span_ratio=\1 scales the traced fin down\)$",
+        str(e.value),
+    )
     assert m, str(e.value)
     smaller = build_design(sets=[f"fin.span_ratio={m.group(1)}"], fin=str(big_fin))
     assert smaller.fin.span_ratio == float(m.group(1)) and smaller.fin.shape == "traced"

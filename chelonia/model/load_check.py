@@ -112,9 +112,11 @@ def check_loads(d: CrawlerDesign, morphology: Morphology | None = None) -> LoadR
         )
     best = _largest_span_ratio(d)
     bound = f"must be <= {best:g}" if best is not None else "no smaller fin passes either"
-    if best is not None and d.fin.shape == "traced":
-        bound += f" (--set fin.span_ratio={best:g} scales the traced fin down)"
-    raise DesignError(f"fin.span_ratio = {d.fin.span_ratio:g}: {why}; {bound}, or choose a stronger servo.profile")
+    traced = best is not None and d.fin.shape == "traced"
+    scale = f"; --set fin.span_ratio={best:g} scales the traced fin down" if traced else ""
+    raise DesignError(
+        f"fin.span_ratio = {d.fin.span_ratio:g}: {why}; {bound} (or choose a stronger servo.profile{scale})"
+    )
 
 
 def report_pad(d: CrawlerDesign, report: LoadReport) -> None:
