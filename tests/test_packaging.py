@@ -62,6 +62,19 @@ def test_the_wheel_holds_every_package_data_file_and_the_license(dist, kind):
     assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)
 
 
+def test_the_wheel_marks_every_package_typed_and_carries_the_project_metadata(dist):
+    out, _ = dist
+    (wheel,) = out.glob("chelonia-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    assert [p for p in PACKAGES if f"{p}/py.typed" not in names] == []
+    meta = next(n for n in names if n.endswith(".dist-info/METADATA"))
+    text = zipfile.ZipFile(wheel).read(meta).decode()
+    classifiers = [line.split(": ", 1)[1] for line in text.splitlines() if line.startswith("Classifier: ")]
+    assert "Typing :: Typed" in classifiers and "Programming Language :: Python :: 3.11" in classifiers
+    assert "Intended Audience :: Science/Research" in classifiers
+    assert "Author: The chelonia authors" in text and "Keywords: " in text
+
+
 def test_the_unpacked_wheel_finds_its_data_outside_the_checkout(dist, tmp_path):
     """The failure a non-editable install had: the default morphology file was not installed."""
     out, _ = dist
@@ -79,8 +92,9 @@ def test_the_sdist_carries_the_tests_their_helpers_and_golden_data(dist):
     (sdist,) = out.glob("chelonia-*.tar.gz")
     with tarfile.open(sdist) as tar:
         names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
-    wanted = [p for p in tracked("tests", "LICENSE", "docs", ".ci", "Makefile", "README.md")]
+    wanted = [p for p in tracked("tests", "LICENSE", "docs", ".ci", "Makefile", "README.md", "examples")]
     assert "tests/golden/default.json" in wanted and "tests/hardware_world.py" in wanted
+    assert "examples/gym_cma.py" in wanted
     assert [p for p in wanted if p not in names] == []
 
 

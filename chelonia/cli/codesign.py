@@ -19,7 +19,7 @@ def codesign_cmd(
     objective: str = typer.Option("mean", "--objective", help="over several --env: mean | worst"),
     budget: int = typer.Option(40, "--budget", help="candidates to propose"),
     algo: str = typer.Option("groups", "--algo", help="the inner learner: groups | power | cma | random"),
-    iterations: int = typer.Option(10, "--iterations"),
+    iterations: int = typer.Option(10, "--iterations", help="learning iterations per session"),
     rollouts: int = typer.Option(20, "--rollouts", help="rollouts per iteration (plus one of the mean policy)"),
     sessions: int = typer.Option(3, "--sessions", help="sessions per candidate and medium, seeds seed .. seed+N-1"),
     seed: int = typer.Option(0, "--seed", help="seeds the optimiser and the sessions"),
@@ -34,11 +34,19 @@ def codesign_cmd(
     workers: int = typer.Option(1, "--workers", help="local worker processes"),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://host:port)"),
     resume: Optional[str] = typer.Option(None, "--resume", help="continue an interrupted study"),
+    storage: Optional[str] = typer.Option(
+        None,
+        "--storage",
+        help="Optuna storage URL the study is mirrored in, for optuna.load_study and optuna-dashboard "
+        "(default sqlite:///HOME/studies/optuna.sqlite)",
+    ),
     json_out: bool = JSON,
 ) -> None:
-    """Co-design fin and gait: propose fins of the smooth family with their claws and scallops, learn each
-    one's gait, keep the best; then learn the winner again on fresh seeds and fins A-D, and write the
-    study's page into HOME/reports/STUDY."""
+    """Co-design fin and gait: propose fins of the smooth family, learn each one's gait, keep the best.
+
+    Each candidate is a fin of the family with its claws and scallops (and any --vary field). The winner
+    is then learned again on fresh seeds (the score to quote) beside fins A-D, and the study's page is
+    written into HOME/reports/STUDY."""
     from chelonia.cli.output import interactive
     from chelonia.cli.progress import run_progress
     from chelonia.jobs import codesign
@@ -56,6 +64,7 @@ def codesign_cmd(
             study_id = studies.study(led, resume)["id"]
     elif not tag:
         raise UserError("codesign: name the design TAG to start from (see `chelonia design list`) or --resume STUDY")
+    codesign.open_storage(storage, home)  # the storage opens before a study is recorded
     if scheduler:  # the cluster answers before a study is recorded; each candidate's runs connect again
         connect_cluster(scheduler).close()
     if not resume:
@@ -82,7 +91,10 @@ def codesign_cmd(
         display=lambda ids: run_progress(home, ids, json_out, "codesign"),
         on_candidate=announce,
         scheduler=scheduler,
+        storage=storage,
     )
+    if shown:
+        err_console.print(f"optuna storage {st.storage_url} (study name {study_id})", highlight=False, soft_wrap=True)
     try:
         cands = st.continue_()
     except KeyboardInterrupt as e:
@@ -98,7 +110,7 @@ def codesign_cmd(
         scheduler=scheduler,
     )
     if json_out:
-        print_json(report)
+        print_json({**report, "storage": st.storage_url})
     else:
         console.print(
             text(st.row, cands, report["baseline"], report["fresh"]), highlight=False, markup=False, soft_wrap=True
