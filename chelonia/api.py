@@ -155,7 +155,8 @@ def codesign(
     )
     st = Study(root, study_id, workers, scheduler=scheduler, storage=storage)
     st.continue_()
-    return {**write_report_of_study(root, study_id, workers=workers, scheduler=scheduler), "storage": st.storage_url}
+    report = write_report_of_study(root, study_id, workers=workers, scheduler=scheduler, storage=storage)
+    return {**report, "storage": st.storage_url}
 
 
 def evaluate(

@@ -108,6 +108,7 @@ def codesign_cmd(
         workers=workers,
         display=lambda ids: run_progress(home, ids, json_out, "codesign: fins A-D and fresh seeds"),
         scheduler=scheduler,
+        storage=storage,
     )
     if json_out:
         print_json({**report, "storage": st.storage_url})

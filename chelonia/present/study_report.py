@@ -418,13 +418,14 @@ def write_report(
     workers: int = 1,
     display: Callable[[list[str]], Any] | None = None,
     scheduler: str | None = None,
+    storage: str | None = None,
 ) -> dict[str, Any]:
     """The study's written report (into `folder`, by default study_folder): fins A-D and the winner on
     fresh seeds learned first (or found from an earlier report), then the files. The study as study.json
-    has it, the paths written and the page."""
+    has it, the paths written and the page. `storage`: the Optuna storage the study is mirrored in."""
     folder = Path(folder) if folder is not None else study_folder(home, study_id)
     check_out(folder)
-    st = Study(home, study_id, workers, display=display, scheduler=scheduler)
+    st = Study(home, study_id, workers, display=display, scheduler=scheduler, storage=storage)
     base = baseline(st)
     fresh = winner_on_fresh_seeds(st)
     with Ledger(home) as led:
