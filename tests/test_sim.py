@@ -234,7 +234,7 @@ def test_the_default_morphology_is_that_of_the_default_design():
 
 def test_an_old_morphology_file_loads_as_rigid_fins_on_ideal_joints():
     old = {k: v for k, v in default_morphology().to_json().items()
-           if k not in ("fin_clamp_mm", "fin_layers", "servo", "step_s", "max_step_rad")}
+           if k not in ("fin_clamp_mm", "fin_layers", "servo", "step_s", "max_step_rad", "fin_mount_mm", "fin_horn_mm")}
     m = Morphology.from_json(old)
     assert m.servo is None and m.fin_layers == ()
     env = make("sim:poppy", m)

@@ -9,7 +9,7 @@ from shapely.geometry import box
 import learning.sim.kernel as K
 from learning.sim.calibrate import Measurements, calibrate, fin_drag, static_sinkage
 from learning.sim.crawler import Crawler, SimConfig
-from learning.sim.fin import FinModel, Layer, bending_stiffness
+from learning.sim.fin import FinModel, Layer, Mount, bending_stiffness
 from learning.sim.media import medium
 from learning.sim.morphology import default_morphology
 from learning.sim.rft import POPPY_LP, normalised, plate_angles, tilt_terms
@@ -205,6 +205,36 @@ def test_a_cantilever_strip_under_uniform_load_converges_to_the_beam_solution():
     fin3 = FinModel.build(strip, 0.0, STACK, 3)
     a = np.linalg.solve(fin3.K, fin3.psi_tip * 0.1)
     assert a @ fin3.psi_tip == pytest.approx(0.1 * L**3 / (3 * EI), rel=1e-9)
+
+
+def test_a_riveted_mount_plate_adds_its_own_bending_stiffness_over_its_length():
+    # a strip clamped at the horn (x = 0) with a plate of the same chord riveted under it up to x = a:
+    # the two bend each about its own mid-plane, so over [0, a] the stiffness doubles
+    L, width, a = 6.0, 2.0, 2.5  # cm
+    strip = box(0.0, -width / 2, L, width / 2)
+    bare = FinModel.build(strip, 0.0, STACK, 1)
+    mounted = FinModel.build(strip, 4.0, STACK, 1, mount=Mount(box(-1.0, -width / 2, a, width / 2), 0.0, STACK))
+    assert mounted.clamp_cm == 0.0 and mounted.length_cm == pytest.approx(L)  # clamped at the horn, not at 4 cm
+    # K_11 added by the plate: D c int_0^a psi''^2 ds, psi'' = (12 - 24 x + 12 x^2) / (3 L^2), x = s / L
+    x = np.linspace(0.0, a / L, 20001)
+    added = bare.D * width * np.trapezoid(((12 - 24 * x + 12 * x**2) / (3 * L**2)) ** 2, x) * L
+    assert mounted.K[0, 0] - bare.K[0, 0] == pytest.approx(added, rel=1e-6)
+    # and the fin held rigid to its rivets (the old clamp) is stiffer at the tip than the mounted one
+    rivets = FinModel.build(strip, a, STACK, 1)
+    tip = lambda f: f.psi_tip @ np.linalg.solve(f.K, f.psi_tip)  # noqa: E731 - compliance to a tip load
+    assert tip(bare) > tip(mounted) > tip(rivets)
+
+
+def test_the_design_s_mount_plate_bends_with_its_fin_in_the_rigid_body():
+    laminate = Crawler(M, medium("poppy"), SimConfig(body="rigid6"))
+    rigid = Crawler(M, medium("poppy"), SimConfig(body="rigid6", mount="rigid"))
+    assert laminate.fin.clamp_cm == pytest.approx(M.fin_horn_mm / 10) and rigid.fin.clamp_cm == pytest.approx(M.fin_clamp_mm / 10)
+    q = gait(np.pi, fin_offset=-0.2)
+    bent, held = laminate.simulate(q), rigid.simulate(q)
+    assert np.abs(bent.deflection).max() > 2 * np.abs(held.deflection).max()
+    assert Crawler(M, medium("poppy")).fin.clamp_cm == pytest.approx(M.fin_clamp_mm / 10)  # model 2: rigid mount
+    with pytest.raises(ValueError, match=r"mount = 'glued': must be one of laminate, rigid"):
+        SimConfig(mount="glued")
 
 
 def test_bending_stiffness_scales_with_thickness_cubed_and_adds_up_the_stack():

@@ -31,7 +31,7 @@ from learning import protocol
 from learning.algos import ALGORITHMS, full_config
 from chelonia.jobs.envs import ENVIRONMENTS, make
 from chelonia.model.morphology import morphology_of
-from learning.sim.crawler import SIM_VERSION, VERSIONS, SimConfig
+from learning.sim.crawler import BODIES, SIM_VERSION, SimConfig, model_version as body_model
 from learning.runner import IterationRecord, MemoryLog, RolloutRecord, Runner, RunSpec, policy_for
 
 log = logging.getLogger(__name__)
@@ -196,7 +196,10 @@ def model_version(env: str, options: dict[str, Any] | None = None) -> str | None
     """The simulator model an environment runs with its options (None for the robot): the body's."""
     if not env.startswith("sim:"):
         return None
-    return VERSIONS.get(str((options or {}).get("body", SimConfig.body)), SIM_VERSION)
+    body = str((options or {}).get("body", SimConfig.body))
+    if body not in BODIES:
+        return SIM_VERSION
+    return body_model(body, str((options or {}).get("mount", "")))
 
 
 def check_same_model(row: dict[str, Any], doing: str) -> None:

@@ -13,6 +13,7 @@ from chelonia.errors import DesignError
 from fins import mount
 from fins.sheet import fin_pair_parts
 from hardware.horns import HornError, HornSpec, build_horns
+from hardware.links import link_pattern
 from learning.sim.morphology import DEFAULT_FILE, Morphology
 from learning.sim.servo import ServoModel
 
@@ -171,6 +172,8 @@ def morphology_of(d: CrawlerDesign) -> Morphology:
         ),
         name=d.tag,
         fin_clamp_mm=round(fin_mount_outline(d).bounds[2], 6),  # the mount plate holds the fin up to its end
+        fin_mount_mm=tuple((round(x, 6), round(y, 6)) for x, y in list(fin_mount_outline(d).exterior.coords)[:-1]),
+        fin_horn_mm=round(link_pattern(planview.servo_of(d)).hub_radius_mm, 6),  # the horn's disc holds the plate
         fin_layers=fin_layers(d),
         servo=servo_model(d),
         step_s=STEP_S,

@@ -35,7 +35,7 @@ import numpy as np
 from shapely.geometry import Polygon, box
 
 from learning.sim import kernel as K
-from learning.sim.fin import MAX_MODES, FinModel, Layer
+from learning.sim.fin import MAX_MODES, FinModel, Layer, Mount
 from learning.sim.media import Medium, sample_fields
 from learning.sim.morphology import JOINTS, Morphology
 from learning.protocol import command_path
@@ -43,6 +43,14 @@ from learning.protocol import command_path
 SIM_VERSION = "2"  # the default body's physics: a run records it, and results of different versions are not mixed
 BODIES = ("rigid6", "planar")  # rigid6: six degrees of freedom (model 4); planar: model 2's body
 VERSIONS = {"rigid6": "4", "planar": "2"}  # the model version each body gives (rigid6 settles since "4")
+MOUNTS = ("laminate", "rigid")  # the fin's mount plate bends with it (laminate) or holds it rigid up to its rivets
+DEFAULT_MOUNT = {"rigid6": "laminate", "planar": "rigid"}  # each body's model as versioned
+
+
+def model_version(body: str, mount: str = "") -> str:
+    """The model version of a body with a mount: the body's own, marked where the mount is not its default."""
+    v = VERSIONS[body]
+    return v if mount in ("", DEFAULT_MOUNT[body]) else f"{v}+mount={mount}"
 G = 9.81  # m/s^2
 SAND_MARGIN = 5.0  # elements higher than 5 static sinkages above the surface are left out of the balance
 BELLY_SMOOTH = 0.2  # the belly's support is rounded over +-0.2 static sinkages where it lifts off
@@ -60,6 +68,7 @@ class SimConfig:
     rim_cm: float = 6.0  # the rigid body's rim is cut into elements at most this long (its edges are straight)
     body: str = "planar"  # planar (model 2) | rigid6 (six degrees of freedom, model 4)
     fin_force_scale: float = 1.0  # a diagnostic: the medium's force on the fins alone times this
+    mount: str = ""  # laminate | rigid ("": the body's own, DEFAULT_MOUNT)
     modes: int = 1  # bending modes per fin (0: rigid fins)
     servo: bool = True  # the servo model (False: joints follow their commands)
     compliance: bool = True  # fins bend (False: rigid)
@@ -72,6 +81,8 @@ class SimConfig:
             raise ValueError(f"SimConfig: substeps and grids must be >= 1 (got {self})")
         if self.body not in BODIES:
             raise ValueError(f"body = {self.body!r}: must be one of {', '.join(BODIES)}")
+        if self.mount not in ("", *MOUNTS):
+            raise ValueError(f"mount = {self.mount!r}: must be one of {', '.join(MOUNTS)}")
         for name, lo, hi in (("rim_cm", 0.1, 100.0), ("fin_force_scale", 1e-3, 1e3)):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, (int, float)) and np.isfinite(v) and lo <= v <= hi):
@@ -234,7 +245,10 @@ class Crawler:
         fin = Polygon(np.asarray(m.fin_mm) * cm)
         self.fin_pts, self.fin_area, self.fin_size = raster(fin, *cfg.fin_grid)  # fin frame, cm
         layers = tuple(Layer(*l) for l in m.fin_layers) if (cfg.compliance and cfg.modes > 0) else ()
-        self.fin = FinModel.build(fin, m.fin_clamp_mm * cm, layers, cfg.modes if layers else 0)
+        mount = None
+        if (cfg.mount or DEFAULT_MOUNT[cfg.body]) == "laminate" and m.fin_mount_mm and layers:
+            mount = Mount(Polygon(np.asarray(m.fin_mount_mm) * cm), m.fin_horn_mm * cm, layers)
+        self.fin = FinModel.build(fin, m.fin_clamp_mm * cm, layers, cfg.modes if layers else 0, mount=mount)
         self.fin_psi, self.fin_dpsi = self.fin.at(self.fin_pts[:, 0])
         belly = Polygon(np.asarray(m.belly_mm) * cm)
         self.belly_area = belly.area

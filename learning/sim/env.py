@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from learning.protocol import Rollouts, split_overrides
-from learning.sim.crawler import SIM_VERSION, VERSIONS, Crawler, SimConfig, SimResult
+from learning.sim.crawler import SIM_VERSION, Crawler, SimConfig, SimResult, model_version
 from learning.sim.media import DESERT_DAYS, Medium, medium
 from learning.sim.morphology import JOINTS, Morphology
 
@@ -58,7 +58,7 @@ class SimEnv:
         if self.config.servo and self.morphology.servo is None:
             self.config = dataclasses.replace(self.config, servo=False)
         self.crawler = Crawler(self.morphology, self.medium, self.config)
-        self.version = VERSIONS[self.config.body]
+        self.version = model_version(self.config.body, self.config.mount)
 
     @property
     def dt(self) -> float:

@@ -5,8 +5,13 @@ Bending stiffness from classical laminate theory (e.g. Jones, Mechanics of Compo
 stack's mid-plane, A = sum Q t, B = sum Q (z1^2 - z0^2) / 2, D = sum Q (z1^3 - z0^3) / 3; a plate
 strip free to stretch bends with D - B^2 / A (= D for a symmetric stack).
 
-Deflection: w(s) = sum_k a_k psi_k(s) along the fin's normal, s the distance beyond the clamp line
-(the fin is rigid where the mount holds it). A Ritz model of an Euler-Bernoulli strip of varying chord
+Deflection: w(s) = sum_k a_k psi_k(s) along the fin's normal, s the distance beyond the clamp line.
+With a mount plate (`Mount`) the clamp is the servo horn's edge and the plate riveted under the fin
+bends with it: over the plate the strip's stiffness per unit length is D_fin c_fin(s) + D_mount
+c_mount(s), the two plates bending each about its own mid-plane. Riveted plates slip between their
+fasteners, so this is the no-interaction bound of a layered beam (Newmark, Siess & Viest, Proc. SESA
+9(1), 1951), the stiffness of plates glued into one stack (the full-interaction bound) being several
+times higher. Without a mount the fin is rigid up to its clamp. A Ritz model of an Euler-Bernoulli strip of varying chord
 c(s): modal stiffness K_kl = int D c psi_k'' psi_l'' ds. Modes: first the static shape of a uniformly
 loaded cantilever, exact for a uniform strip under uniform load (tip q L^4 / (8 E I)); then (s/L)^2
 and (s/L)^3, so three modes span every quartic.
@@ -62,6 +67,22 @@ def mode_shapes(s: np.ndarray, L: float, m: int) -> tuple[np.ndarray, np.ndarray
 
 
 @dataclass(frozen=True)
+class Mount:
+    """The plate between the servo horn and the fin, riveted under the fin: its outline in the fin frame
+    (cm), the span coordinate where the horn's disc stops holding it (cm), and its laminate."""
+
+    outline_cm: Polygon
+    horn_cm: float
+    layers: tuple[Layer, ...]
+
+
+def chord_at(poly: Polygon, x: np.ndarray) -> np.ndarray:
+    """Length of the cut of poly along the chord (y) at each span coordinate x."""
+    _, y0, _, y1 = poly.bounds
+    return np.array([poly.intersection(LineString([(xi, y0 - 1), (xi, y1 + 1)])).length for xi in x])
+
+
+@dataclass(frozen=True)
 class FinModel:
     """The bending model of one fin (both are alike). Lengths cm, D in N cm per cm, K in N/cm."""
 
@@ -74,20 +95,29 @@ class FinModel:
 
     @classmethod
     def build(cls, outline_cm: Polygon, clamp_cm: float, layers: tuple[Layer, ...], modes: int,
-              quad_points: int = 64) -> "FinModel":
+              quad_points: int = 64, mount: Mount | None = None) -> "FinModel":
+        """The fin clamped at clamp_cm, or, with a mount, at the horn's edge with the mount plate bending."""
         if not 0 <= modes <= MAX_MODES:
             raise ValueError(f"fin modes = {modes}: must be in [0, {MAX_MODES}]")
+        if mount is not None:
+            clamp_cm = mount.horn_cm
         x0, y0, x1, y1 = outline_cm.bounds
         L = max(x1 - max(clamp_cm, x0), 1e-6)
         D = bending_stiffness(layers) / 10.0 if layers else np.inf  # N mm -> N cm
         if modes == 0 or not layers or x1 <= clamp_cm:  # a fin held whole by its mount does not bend
             return cls(clamp_cm, L, D, 0, np.zeros((0, 0)), np.zeros(0))
         g, w = np.polynomial.legendre.leggauss(quad_points)
-        s = (g + 1.0) * L / 2.0
-        chord = np.array([outline_cm.intersection(LineString([(clamp_cm + si, y0 - 1), (clamp_cm + si, y1 + 1)])).length
-                          for si in s])
-        _, _, d2 = mode_shapes(s, L, modes)
-        K = D * np.einsum("q,qk,ql->kl", w * L / 2.0 * chord, d2, d2)
+
+        def modal(poly: Polygon, D_: float, span: float) -> np.ndarray:  # int_0^span D_ c psi_k'' psi_l'' ds
+            s = (g + 1.0) * span / 2.0
+            _, _, d2 = mode_shapes(s, L, modes)
+            return np.einsum("q,qk,ql->kl", w * span / 2.0 * D_ * chord_at(poly, clamp_cm + s), d2, d2)
+
+        K = modal(outline_cm, D, L)
+        if mount is not None:  # over the plate's own span, so that its end is a node of the quadrature
+            reach = min(L, mount.outline_cm.bounds[2] - clamp_cm)
+            if reach > 0:
+                K = K + modal(mount.outline_cm, bending_stiffness(mount.layers) / 10.0, reach)
         psi_tip = mode_shapes(np.array([L]), L, modes)[0][0]
         return cls(clamp_cm, L, D, modes, K, psi_tip)
 

@@ -8,7 +8,9 @@ normal z) into the base-rotated frame at zero fin angle. The right limb is the m
 Positive base angles swing the fin forward; positive fin angles lift it.
 
 The fin is a laminate plate, `fin_layers` bottom to top (thickness, modulus along its span, Poisson's
-ratio), clamped by its mount up to span coordinate `fin_clamp_mm`; no layers: a rigid fin. The joints
+ratio), clamped by its mount up to span coordinate `fin_clamp_mm`; no layers: a rigid fin. The mount
+plate it is riveted to, `fin_mount_mm` (its outline in the fin frame; empty: none given), is held by
+the servo horn's disc up to span coordinate `fin_horn_mm` and is cut from the same laminate. The joints
 are driven by `servo` (None: ideal joints that follow their commands); commands reach the servos every
 `step_s` seconds and change by at most `max_step_rad` per step (the robot's own rate limit).
 The body's weight acts at `com_mm` (body frame; empty: the belly's centroid) and its plate is
@@ -52,6 +54,8 @@ class Morphology:
     max_step_rad: float = float(np.radians(40.0))
     com_mm: tuple[float, ...] = ()
     belly_thickness_mm: float = 0.0
+    fin_mount_mm: tuple[tuple[float, float], ...] = ()
+    fin_horn_mm: float = 0.0
 
     def __post_init__(self) -> None:
         if self.mass_kg <= 0:
@@ -67,6 +71,9 @@ class Morphology:
             raise ValueError(f"morphology: com_mm = {self.com_mm}: must be three finite numbers (mm)")
         if not (np.isfinite(self.belly_thickness_mm) and self.belly_thickness_mm >= 0):
             raise ValueError(f"morphology: belly_thickness_mm = {self.belly_thickness_mm} must be >= 0 (mm)")
+        if self.fin_mount_mm and (len(self.fin_mount_mm) < 3 or not 0 <= self.fin_horn_mm < self.fin_clamp_mm):
+            raise ValueError(f"morphology: fin_mount_mm needs >= 3 points and fin_horn_mm = {self.fin_horn_mm} "
+                             f"in [0, fin_clamp_mm = {self.fin_clamp_mm}) mm")
         if not (self.step_s > 0 and self.max_step_rad > 0):
             raise ValueError(f"morphology: step_s = {self.step_s} and max_step_rad = {self.max_step_rad} must be > 0")
 
@@ -88,9 +95,10 @@ class Morphology:
         d = self.to_json()
         if not d["belly_thickness_mm"]:  # as thick as the fin's laminate, whose layers do not scale
             d["belly_thickness_mm"] = sum(layer[0] for layer in d["fin_layers"])
-        for k in ("belly_mm", "fin_mm"):
+        for k in ("belly_mm", "fin_mm", "fin_mount_mm"):
             d[k] = (np.asarray(d[k]) * s).tolist()
-        for k in ("apex_hinge_x_mm", "apex_length_mm", "apex_width_mm", "fin_clamp_mm", "belly_thickness_mm"):
+        for k in ("apex_hinge_x_mm", "apex_length_mm", "apex_width_mm", "fin_clamp_mm", "belly_thickness_mm",
+                  "fin_horn_mm"):
             d[k] = d[k] * s
         for k in ("shoulder_mm", "fin_joint_mm", "com_mm"):
             d[k] = (np.asarray(d[k]) * s).tolist()
