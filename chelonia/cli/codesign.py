@@ -44,9 +44,11 @@ def codesign_cmd(
 ) -> None:
     """Co-design fin and gait: propose fins of the smooth family, learn each one's gait, keep the best.
 
-    Each candidate is a fin of the family with its claws and scallops (and any --vary field). The winner
-    is then learned again on fresh seeds (the score to quote) beside fins A-D, and the study's page is
-    written into HOME/reports/STUDY."""
+    Each candidate is a fin of the family with its claws and scallops (and any --vary field).
+
+    The winner is then learned again on fresh seeds (the score to quote) beside fins A-D.
+
+    The study's page is written into HOME/reports/STUDY."""
     from chelonia.cli.output import interactive
     from chelonia.cli.progress import run_progress
     from chelonia.jobs import codesign

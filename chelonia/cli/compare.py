@@ -18,8 +18,9 @@ def compare_cmd(
     out: Optional[Path] = typer.Option(None, "--out", help="report path (default: HOME/reports/...)"),
     json_out: bool = JSON,
 ) -> None:
-    """An HTML report comparing designs and their learning (its images in the folder beside it), and a summary
-    here."""
+    """An HTML report comparing designs and their learning, and a summary here.
+
+    The report's images sit in the folder beside it."""
     from chelonia.present.comparison import resolve
     from chelonia.present.report import default_out, group_rows, markdown, write_report
 

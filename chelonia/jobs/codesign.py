@@ -280,21 +280,26 @@ class Study:
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         self.storage_url = storage or default_storage(self.home)
         self.storage = open_storage(storage, self.home)
-        try:  # the mirror is rebuilt from the ledger (see the module's docstring)
-            optuna.delete_study(study_name=study_id, storage=self.storage)
+
+    def _mirror(self) -> optuna.Study:
+        """The study's Optuna mirror, rebuilt empty (see the module's docstring): `continue_` replays the
+        ledger's candidates into it before it proposes new ones."""
+        try:
+            optuna.delete_study(study_name=self.id, storage=self.storage)
         except KeyError:
             pass
-        self.optuna = optuna.create_study(
-            study_name=study_id,
+        mirror = optuna.create_study(
+            study_name=self.id,
             storage=self.storage,
             direction="maximize",
             sampler=optuna.samplers.TPESampler(n_startup_trials=self.spec["startup_trials"], seed=self.spec["seed"]),
         )
-        self.optuna.set_user_attr("chelonia_spec", self.spec)
-        self.optuna.set_user_attr("ledger", str((self.home / "chelonia.sqlite").resolve()))
+        mirror.set_user_attr("chelonia_spec", self.spec)
+        mirror.set_user_attr("ledger", str((self.home / "chelonia.sqlite").resolve()))
         start = self._start_params()
         if start is not None:
-            self.optuna.enqueue_trial(start)
+            mirror.enqueue_trial(start)
+        return mirror
 
     def _start_params(self) -> dict[str, float] | None:
         """The start design's own fin as the first candidate, when it is a family member inside the box."""
@@ -312,6 +317,7 @@ class Study:
         return params
 
     def continue_(self) -> list[Candidate]:
+        self.optuna = self._mirror()
         with Ledger(self.home) as led:
             done = studies.candidates(led, self.id)
         for c in done:
