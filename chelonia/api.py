@@ -27,6 +27,7 @@ from chelonia.store.home import writable_home
 from chelonia.store.ledger import Ledger
 from chelonia.jobs.evaluations import evaluate as evaluate_run
 from chelonia.jobs.loop import create_runs, learn as learn_runs, resumable
+from chelonia.store.owner import new_owner
 from chelonia.present.report import default_out, group_rows, write_report
 from chelonia.present.study_report import study_json
 
@@ -98,6 +99,7 @@ def learn(
     interrupted run `resume` with its own options (as `chelonia learn --resume RUN`, by the same rules). Returns
     one summary per run: id, seed, status, mean_rewards (per iteration), best_mean_reward."""
     root = writable_home(home)
+    owner = new_owner()  # holds the new runs from their creation until they are learned
     if scheduler:  # the cluster answers before a run is recorded
         scheduler = connect_cluster(scheduler)
     with Ledger(root) as ledger:
@@ -112,8 +114,8 @@ def learn(
         elif d is None:
             raise UserError("learn: give a design, or resume=RUN")
         else:
-            run_ids = create_runs(ledger, _tag(d), env, algo, seed, sessions, iterations, rollouts, config)
-    return learn_runs(root, run_ids, workers, scheduler)
+            run_ids = create_runs(ledger, _tag(d), env, algo, seed, sessions, iterations, rollouts, config, owner=owner)
+    return learn_runs(root, run_ids, workers, scheduler, owner=owner)
 
 
 def codesign(

@@ -5,12 +5,15 @@ with byte stuffing and CRC-16 checked) and answers status packets with the SDK's
 broadcast WRITE or SYNC_WRITE, as real servos); the real
 SDK opens the slave end through `PortHandler`. Each emulated servo has an XL-320-like control
 table, moves toward its goal with a first-order lag while torque is on, refuses EEPROM writes while
-torque is on, and can be given faults: no reply, CRC errors, overheating, overload.
+torque is on, and can be given faults: no reply, lost replies, CRC errors, overheating, overload. Each servo
+listens at its own baud rate (1 Mbps unless set): it answers only while the port is set to that rate, as a
+real servo answers nothing at another one.
 """
 from __future__ import annotations
 
 import os
 import select
+import termios
 import threading
 import time
 import tty
@@ -25,6 +28,11 @@ ERR_ACCESS, ERR_CRC, ERR_INSTRUCTION, ERR_DATA_RANGE = 0x07, 0x03, 0x02, 0x04
 ALERT = 0x80
 HW_OVERLOAD, HW_OVERHEAT, HW_VOLTAGE = 0x01, 0x02, 0x04  # XL-320 hardware error status bits
 EEPROM_END = 19  # addresses below are EEPROM: writable only with torque off
+
+
+_SPEEDS = {getattr(termios, f"B{b}"): b for b in (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000,
+                                                   576000, 921600, 1000000, 2000000, 3000000, 4000000)
+           if hasattr(termios, f"B{b}")}
 
 
 def crc16(data: bytes) -> int:
@@ -63,6 +71,8 @@ class EmulatedServo:
     table: bytearray = field(default_factory=lambda: bytearray(64))
     position: float = 512.0
     mute: bool = False  # fault: never answer
+    lost: int = 0  # fault: the next n status packets are never sent
+    baud: int = 1_000_000  # the rate the servo listens at
     crc_faults: int = 0  # fault: corrupt the CRC of the next n status packets
 
     def __post_init__(self) -> None:
@@ -168,6 +178,18 @@ class ServoEmulator:
     def corrupt(self, servo_id: int, packets: int = 1) -> None:
         self.servos[servo_id].crc_faults = packets
 
+    def drop(self, servo_id: int, packets: int = 1) -> None:
+        """The servo's next `packets` status packets are lost (a bus that is just coming up)."""
+        self.servos[servo_id].lost = packets
+
+    def port_baud(self) -> int | None:
+        """The baud rate the port is set to now (by whoever opened it), None if it is not a standard one."""
+        try:
+            speed = termios.tcgetattr(self.slave)[5]
+        except (termios.error, OSError):
+            return None
+        return _SPEEDS.get(speed)
+
     def overheat(self, servo_id: int) -> None:
         with self.lock:
             self.servos[servo_id].overheat()
@@ -267,6 +289,12 @@ class ServoEmulator:
 
     def _status(self, s: EmulatedServo, err: int, params: bytes) -> None:
         if s.mute:
+            return
+        baud = self.port_baud()
+        if baud is not None and baud != s.baud:
+            return
+        if s.lost > 0:
+            s.lost -= 1
             return
         body = stuff(bytes([STATUS, s.error_byte(err)]) + params)
         head = HEADER + bytes([s.id]) + (len(body) + 2).to_bytes(2, "little")

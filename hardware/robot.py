@@ -159,7 +159,7 @@ class HardwareEnv:
             models = {}
             for joint, i in zip(JOINTS, o.ids):
                 try:
-                    models[i] = self.bus.ping(i)
+                    models[i] = self.bus.first_ping(i)
                 except BusError as e:
                     raise RobotUnavailable(f"servo {i} ({joint}) does not answer on {o.port} at {o.baud} baud "
                                            f"({e}); check its power, wiring, ID and baud (`chelonia hardware "

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import termios
 import threading
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +20,10 @@ DEFAULT_IDS = (1, 2, 3, 4)  # servo IDs in joint order
 BROADCAST_ID = 0xFE  # every servo on the bus; a broadcast WRITE gets no status packet (ROBOTIS e-Manual)
 ADAPTER_LATENCY_MS = 16.0  # the USB adapter's latency timer: 16 ms, the U2D2's (FTDI) default
 RETRIES = 2  # a lost or corrupted status packet is asked for again this many times before it is a fault
+SETTLE_S = 1.0  # a bus just opened (adapter just plugged in, servos just powered) may miss packets this long
+# the rates a scan tries by default, per protocol (ROBOTIS e-Manual: XL-320 baud register 0-3; AX-12A common rates)
+SCAN_BAUDS = {2.0: (9600, 57600, 115200, 1_000_000),
+              1.0: (9600, 19200, 57600, 115200, 200_000, 250_000, 400_000, 500_000, 1_000_000)}
 
 
 class BusError(RuntimeError):
@@ -173,6 +178,42 @@ class ServoBus:
         self._check(servo_id, "ping", result, error)
         return model
 
+    def first_ping(self, servo_id: int, settle_s: float = SETTLE_S) -> int:
+        """The servo's model number, asked on a freshly connected bus: a ping whose answer is lost (no
+        reply, a corrupt one, a port still busy) is asked again — as a lost status packet is — for up to
+        `settle_s`, the port's input cleared in between; the last BusError if it never answers. A servo
+        fault (an answer with an error byte) is not retried."""
+        deadline = time.monotonic() + settle_s
+        while True:
+            try:
+                return self.ping(servo_id)
+            except BusError:
+                if time.monotonic() >= deadline:
+                    raise
+            with self.lock:
+                self.port.is_using = False
+                self.port.clearPort()
+            time.sleep(0.02)
+
+    def answering(self, ids: tuple[int, ...]) -> dict[int, int]:
+        """{id: model} of the servos among `ids` that answer a ping now (one ask each; Protocol 2.0: one
+        broadcast ping for all of them)."""
+        from dynamixel_sdk import COMM_SUCCESS
+
+        if self.profile.protocol == 2.0:
+            with self.lock:
+                found, result = self.packet.broadcastPing(self.port)
+            if result == COMM_SUCCESS or found:
+                return {i: int(v[0]) for i, v in sorted(found.items()) if i in ids}
+            return {}
+        out = {}
+        for i in ids:
+            with self.lock:
+                model, result, error = self.packet.ping(self.port, i)
+            if result == COMM_SUCCESS:
+                out[i] = int(model)
+        return out
+
     def read(self, servo_id: int, addr: int, size: int) -> int:
         fn = {1: self.packet.read1ByteTxRx, 2: self.packet.read2ByteTxRx, 4: self.packet.read4ByteTxRx}[size]
         value, result, error = self._asked(fn, servo_id, addr)
@@ -261,3 +302,14 @@ def ramp(start: np.ndarray, goal: np.ndarray, max_step: float) -> np.ndarray:
     n = max(1, int(math.ceil(np.max(np.abs(goal - start)) / max_step)))
     f = np.arange(1, n + 1)[:, None] / n
     return start[None] + f * (goal - start)[None]
+
+
+def scan(port: str, profile: ServoProfile, bauds: tuple[int, ...] | None = None, ids: tuple[int, ...] = tuple(range(253)),
+         latency_ms: float = ADAPTER_LATENCY_MS) -> dict[int, dict[int, int]]:
+    """{baud: {id: model}}: which servos answer on `port` at each baud rate (the profile's protocol;
+    by default the rates of SCAN_BAUDS). BusError when the port cannot be opened."""
+    out: dict[int, dict[int, int]] = {}
+    for baud in bauds or SCAN_BAUDS[profile.protocol or 2.0]:
+        with ServoBus(port, profile, ids=(), baud=baud, latency_ms=latency_ms) as bus:
+            out[baud] = bus.answering(ids)
+    return out

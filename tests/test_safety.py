@@ -116,7 +116,7 @@ def test_the_heartbeat_keeps_a_lease_fresh(tmp_path):
     led.add_run("r", "t", "sim:poppy", "groups", {}, 0, 1, 2)
     led.claim("r", "A")
     first = led.lease("r")["heartbeat"]
-    with Heartbeat(tmp_path, "A", ["r"], every_s=0.05) as beat:
+    with Heartbeat(tmp_path, "A", ["r"], every_s=0.05, interrupt=False) as beat:
         assert wait_for(lambda: led.lease("r")["heartbeat"] > first, timeout=10, every=0.02)
         led.db.execute("UPDATE leases SET owner='B'")
         assert wait_for(lambda: "r" in beat.lost, timeout=10, every=0.02)
@@ -140,7 +140,9 @@ def test_two_resumes_at_once_run_the_run_once(with_design):
     codes = sorted(p.returncode for p in procs)
     assert codes == [0, 2], outs
     refused = next(err for p, (_, err) in zip(procs, outs) if p.returncode == 2)
-    assert len(refused.strip().splitlines()) == 1 and f"run {rid} is running in process" in refused
+    # refused while the other holds it: about to execute it (queued there) or executing it
+    assert len(refused.strip().splitlines()) == 1, refused
+    assert f"run {rid} is running in process" in refused or f"run {rid} is queued in process" in refused
     assert count(home, "SELECT COUNT(*) FROM iterations WHERE run=?", rid) == 8
     assert count(home, "SELECT COUNT(*) FROM rollouts WHERE run=?", rid) == 8 * 21
 

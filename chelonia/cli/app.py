@@ -1,5 +1,6 @@
 """The chelonia command line (typer + rich): the commands by verb (one module each), and `run`, which
-turns every failure into one line and an exit code. Every command has --json."""
+turns every failure into one line and an exit code. Every command has --json; the global options
+--home DIR and --init may stand before or after the subcommand."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ try:  # typer >= 0.20 carries its own copy of click
 except ImportError:
     from click.exceptions import ClickException
 
-from chelonia.cli import codesign, compare, demo, design, evaluate, hardware, learn
+from chelonia.cli import codesign, compare, demo, design, evaluate, hardware, learn, migrate
 from chelonia.cli.common import STATE
 from chelonia.cli.output import console, error_line
 from chelonia.errors import Stopped, UserError
@@ -54,6 +55,8 @@ app.command("play")(evaluate.play_cmd)
 app.command("compare")(compare.compare_cmd)
 app.command("demo")(demo.demo_cmd)
 hardware_app.command("check")(hardware.hardware_check)
+hardware_app.command("scan")(hardware.hardware_scan)
+app.command("migrate")(migrate.migrate_cmd)
 
 
 def _print_version(wanted: bool) -> None:
@@ -65,11 +68,13 @@ def _print_version(wanted: bool) -> None:
 @app.callback()
 def _global(
     home: Optional[Path] = typer.Option(None, "--home", help="home folder (default $CHELONIA_HOME or ./outputs)"),
+    init: bool = typer.Option(False, "--init", help="create the home folder with its parent folders if need be"),
     version: bool = typer.Option(
         False, "--version", is_eager=True, callback=_print_version, help="print the version and exit"
     ),
 ) -> None:
     STATE["home"] = home
+    STATE["init"] = init
 
 
 STOPPED_BY: list[int] = []  # the stop signal this process received, if any
@@ -99,6 +104,26 @@ def _not_utf8(args: list[str]) -> str | None:
     return None
 
 
+def globals_first(args: list[str]) -> list[str]:
+    """`args` with the global options (--home DIR, --home=DIR, --init) moved before the subcommand, so
+    `chelonia runs --home DIR` means `chelonia --home DIR runs`; nothing after `--` is moved."""
+    front: list[str] = []
+    rest: list[str] = []
+    i = 0
+    while i < len(args):
+        a = args[i]
+        if a == "--":
+            rest.extend(args[i:])
+            break
+        if a == "--home" and i + 1 < len(args):
+            front += args[i : i + 2]
+            i += 2
+            continue
+        (front if a == "--init" or a.startswith("--home=") else rest).append(a)
+        i += 1
+    return front + rest
+
+
 def run(args: list[str]) -> int:
     """The command line on `args`: the exit code; every failure one line on stderr, never a traceback."""
     _install_stop_signals()
@@ -106,7 +131,8 @@ def run(args: list[str]) -> int:
         bad = _not_utf8(args)
         if bad is not None:
             raise UserError(f"argument {bad!r} is not valid UTF-8 text")
-        code = app(args=args, standalone_mode=False, prog_name="chelonia")
+        STATE.update(home=None, init=False)
+        code = app(args=globals_first(list(args)), standalone_mode=False, prog_name="chelonia")
         if code == 130 and STOPPED_BY:  # typer turns every KeyboardInterrupt into 130
             return 128 + STOPPED_BY[-1]
         return code if isinstance(code, int) else 0

@@ -13,7 +13,7 @@ from rich.table import Column, Table
 from chelonia.store.home import readable_home, writable_home
 from chelonia.store.ledger import Ledger
 
-STATE: dict[str, Any] = {"home": None}
+STATE: dict[str, Any] = {"home": None, "init": False}
 JSON = typer.Option(False, "--json", help="machine-readable output")
 
 
@@ -50,18 +50,20 @@ def compact_table(*columns: Column | str) -> Table:
 
 
 def home_to_write() -> Path:
-    """The home folder of a command that writes: UserError if it cannot be written."""
-    return writable_home(STATE["home"])
+    """The home folder of a command that writes: created if its parent exists (or with --init); UserError
+    naming the option if not, or if it cannot be written."""
+    return writable_home(STATE["home"], init=STATE["init"])
 
 
 def ledger() -> Ledger:
+    """The ledger for a command that writes: an older schema is migrated (said on stderr, a copy kept)."""
     return Ledger(home_to_write())
 
 
 def read_ledger() -> Ledger:
-    """The ledger for a command that only reads: opened read-only when the home cannot be written."""
-    home, writable = readable_home(STATE["home"])
-    return Ledger(home, read_only=not writable)
+    """The ledger for a command that only reads: always opened read-only, so it never writes to the home
+    and never migrates an older ledger (chelonia.store.ledger); a home that does not exist reads as empty."""
+    return Ledger(readable_home(STATE["home"], init=STATE["init"]), read_only=True)
 
 
 ROBOT_FILE_OPT = typer.Option(

@@ -23,7 +23,7 @@ def compare_cmd(
     from chelonia.present.report import default_out, group_rows, markdown, write_report
 
     home = home_to_write()
-    with Ledger(home) as led:
+    with Ledger(home, read_only=True) as led:  # the report is written; the ledger only read
         comparison = resolve(led, targets)
     paths = write_report(comparison, (out or default_out(home, targets)).resolve())
     if json_out:

@@ -17,6 +17,7 @@ from chelonia.cli.progress import RunProgress
 from chelonia.jobs.designs import new_design
 from chelonia.jobs.evaluations import evaluate
 from chelonia.jobs.loop import create_runs, learn
+from chelonia.store.owner import new_owner
 from chelonia.model.spec import CrawlerDesign
 from chelonia.present import outcomes
 from chelonia.present.comparison import resolve
@@ -43,6 +44,7 @@ def run_demo(
     t0 = time.perf_counter()
     timings = {}
     tags: dict[str, str] = {}
+    owner = new_owner()  # holds every session from its creation until it is learned
     with Ledger(home) as ledger:
         parent = None
         for fin in LIBRARY:
@@ -56,11 +58,13 @@ def run_demo(
             )
         timings["designs_s"] = time.perf_counter() - t0
         poppy = {
-            fin: create_runs(ledger, tag, "sim:poppy", "groups", 0, sessions, iterations, rollouts)
+            fin: create_runs(ledger, tag, "sim:poppy", "groups", 0, sessions, iterations, rollouts, owner=owner)
             for fin, tag in tags.items()
         }
         desert = {
-            fin: create_runs(ledger, tags[fin], "sim:desert", "groups", 100, desert_sessions, iterations, rollouts)
+            fin: create_runs(
+                ledger, tags[fin], "sim:desert", "groups", 100, desert_sessions, iterations, rollouts, owner=owner
+            )
             for fin in DESERT_FINS
         }
     t1 = time.perf_counter()
@@ -68,7 +72,7 @@ def run_demo(
     say(f"learning: {len(all_runs)} sessions x {iterations} iterations x {rollouts + 1} rollouts, {workers} worker(s)")
     display = watch(all_runs) if watch else None
     with display if display is not None else nullcontext():
-        learn(home, all_runs, workers=workers, tick=display.tick if display is not None else None)
+        learn(home, all_runs, workers=workers, tick=display.tick if display is not None else None, owner=owner)
         timings["learning_s"] = time.perf_counter() - t1
         t2 = time.perf_counter()
         # every lab session executed in the desert, every desert session on the lab bed: the transfer matrix

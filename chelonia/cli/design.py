@@ -12,6 +12,7 @@ from rich.table import Table
 
 from chelonia.cli.common import JSON, WholeWordTable, id_column, ledger, read_ledger
 from chelonia.cli.output import console, print_json
+from chelonia.errors import UserError
 
 
 def design_new(
@@ -130,9 +131,15 @@ def design_show(tag: str, json_out: bool = JSON) -> None:
         row = led.design(tag)
         files = led.artifacts(row.tag)
     meta_path = Path(row.folder) / "design.json"
+    if not meta_path.is_file():  # the files were deleted, or the home moved without them
+        missing = meta_path if Path(row.folder).is_dir() else Path(row.folder)
+        raise UserError(
+            f"design {row.tag}: {missing} is missing (deleted, or not copied with the home); "
+            f"restore it from a copy of the home"
+        )
     try:
         meta = json.loads(meta_path.read_text())
-    except (OSError, ValueError):  # missing or damaged: the checks are unknown, not passed
+    except (OSError, ValueError):  # damaged: the checks are unknown, not passed
         meta = None
     out = {
         "tag": row.tag,
@@ -158,7 +165,7 @@ def design_show(tag: str, json_out: bool = JSON) -> None:
             t.add_row(f"{section}.{k}", str(v))
     console.print(t)
     if out["checks"] is None:
-        console.print(f"{len(files)} files; checks: unknown ({meta_path} is missing or unreadable)", highlight=False)
+        console.print(f"{len(files)} files; checks: unknown ({meta_path} is unreadable)", highlight=False)
         return
     failed = [c for group in out["checks"].values() for c in group if not c["ok"]]
     console.print(f"{len(files)} files; checks: {'all passed' if not failed else f'{len(failed)} FAILED'}")
@@ -168,7 +175,7 @@ def design_diff(a: str, b: str, json_out: bool = JSON) -> None:
     """The parameters that differ between two designs."""
     from chelonia.jobs.designs import load_design
 
-    with ledger() as led:
+    with read_ledger() as led:
         da, db = load_design(led, a), load_design(led, b)
     rows = [{"parameter": k, "a": va, "b": vb} for k, va, vb in da.diff(db)]
     if json_out:

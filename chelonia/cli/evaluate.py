@@ -19,7 +19,7 @@ from chelonia.cli.common import (
     RESET_OPT,
     ROBOT_FILE_OPT,
     connected_robot,
-    ledger,
+    read_ledger,
 )
 from chelonia.cli.output import console, err_console, print_json
 from chelonia.errors import UserError
@@ -99,7 +99,7 @@ def policy_export(
     """A learned gait as JSON and CSV: joint targets per step in rad and in the servo's raw units."""
     from chelonia.jobs.policies import export_paths, policy_document, write_policy
 
-    with ledger() as led:
+    with read_ledger() as led:
         doc = policy_document(led, led.run(run)["id"], iteration, best)
         paths = export_paths(led.home, doc, out)
     write_policy(doc, paths)

@@ -97,3 +97,67 @@ def hardware_check(
             console.print(f"all checks passed; robot file written: {target}", highlight=False)
     if not report["ok"]:
         raise typer.Exit(1)
+
+
+def hardware_scan(
+    port: str = typer.Option(..., "--port", help="servo bus device, e.g. /dev/ttyUSB0"),
+    baud: list[int] = typer.Option([], "--baud", help="a baud rate to try, repeatable (default: the profile's)"),
+    ids: Optional[str] = typer.Option(None, "--ids", help="the ids to look for, e.g. 1-20 or 1,2,3,4 (default 0-252)"),
+    profile_name: str = typer.Option("xl320", "--profile", help="servo profile: its protocol (xl320, ax12a, ...)"),
+    json_out: bool = JSON,
+) -> None:
+    """Which servo ids answer on the bus, at which baud rate: for a robot whose ids or rate are not known.
+    Moves nothing and writes nothing. Exit 1 if no servo answers."""
+    from hardware.profiles import profile as servo_profile
+    from hardware.robot import RobotUnavailable, require_extra
+    from hardware.servo import BusError, scan
+
+    try:
+        require_extra()
+        prof = servo_profile(profile_name)
+    except RobotUnavailable as e:
+        raise UserError(str(e)) from None
+    except (KeyError, ValueError) as e:
+        raise UserError(f"--profile {profile_name}: {e}") from None
+    if prof.protocol is None:
+        raise UserError(f"--profile {profile_name}: a PWM servo has no bus to scan; use a Dynamixel profile")
+    for b in baud:
+        if not 300 <= b <= 10_000_000:
+            raise UserError(f"--baud {b}: must be a rate in [300, 10000000] bit/s, e.g. 1000000")
+    wanted = _id_list(ids) if ids else tuple(range(253))
+    try:
+        found = scan(port, prof, tuple(baud) or None, wanted)
+    except BusError as e:
+        raise UserError(str(e)) from None
+    rows = [{"baud": b, "ids": sorted(f), "models": {str(i): m for i, m in f.items()}} for b, f in found.items()]
+    if json_out:
+        print_json({"port": port, "profile": profile_name, "scan": rows})
+    else:
+        t = Table("baud", "ids that answer", "models")
+        for r in rows:
+            t.add_row(
+                str(r["baud"]),
+                ",".join(map(str, r["ids"])) or "-",
+                " ".join(sorted(set(map(str, r["models"].values())))) or "-",
+            )
+        console.print(t)
+    if not any(r["ids"] for r in rows):
+        err_console.print(
+            f"no servo answers on {port} at {', '.join(str(r['baud']) for r in rows)} baud; check the power and wiring",
+            highlight=False,
+        )
+        raise typer.Exit(1)
+
+
+def _id_list(text: str) -> tuple[int, ...]:
+    """`1-20`, `1,2,3,4` or both mixed, as ids in [0, 252]; UserError naming the option otherwise."""
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            lo, dash, hi = part.strip().partition("-")
+            out += range(int(lo), int(hi) + 1) if dash else [int(lo)]
+    except ValueError:
+        out = [-1]
+    if not out or any(not 0 <= i <= 252 for i in out):
+        raise UserError(f"--ids {text!r}: expected ids in [0, 252], e.g. 1-20 or 1,2,3,4")
+    return tuple(dict.fromkeys(out))

@@ -62,6 +62,7 @@ def learn_cmd(
     from chelonia.jobs.designs import load_design
     from chelonia.jobs.loop import check_count, create_runs, learn, resumable, validate_runs
     from chelonia.jobs.robot import cli_values
+    from chelonia.store.owner import new_owner
 
     options = {} if resume else _algo_options(algo, rollouts, algo_set, algo_config, mode)
     if env == "hardware" and dry_run and not resume:
@@ -70,6 +71,7 @@ def learn_cmd(
     given = cli_values(port=port, camera=camera, reset=reset)
     home = home_to_write()
     robot_env = None
+    owner = new_owner()  # holds the new runs from their creation until they are learned, queued ones included
     with Ledger(home) as led:
         if resume:
             row = resumable(led, resume, bool(algo_set or algo_config or mode))
@@ -92,7 +94,7 @@ def learn_cmd(
                 robot_env, values = connected_robot(home, load_design(led, tag), robot, given)
             try:
                 run_ids = create_runs(
-                    led, tag, env, algo, seed, sessions, iterations, rollouts, options, env_options=values
+                    led, tag, env, algo, seed, sessions, iterations, rollouts, options, env_options=values, owner=owner
                 )
             except BaseException:
                 if robot_env is not None:
@@ -105,9 +107,9 @@ def learn_cmd(
     try:
         if display is not None:
             with display:
-                results = learn(home, run_ids, workers, scheduler, tick=display.tick, env=robot_env)
+                results = learn(home, run_ids, workers, scheduler, tick=display.tick, env=robot_env, owner=owner)
         else:
-            results = learn(home, run_ids, workers, scheduler, env=robot_env)
+            results = learn(home, run_ids, workers, scheduler, env=robot_env, owner=owner)
     except KeyboardInterrupt as e:
         err_console.print(
             f"{str(e) or 'interrupted'}; resume with: chelonia learn --resume {run_ids[0]}"

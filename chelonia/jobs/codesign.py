@@ -39,6 +39,7 @@ from chelonia.model.validate import validate
 from chelonia.jobs.designs import load_design, new_design
 from chelonia.errors import UserError
 from chelonia.store.ledger import Ledger
+from chelonia.store.owner import new_owner
 from chelonia.jobs.loop import check_count, create_runs, learn, model_version, status_of, summary, validate_runs
 from chelonia.model.params import Param, section_fields
 from chelonia.jobs.secondaries import measure, parse_pareto
@@ -225,6 +226,7 @@ class Study:
     ):
         check_count("--workers", workers)
         self.home = Path(home)
+        self.owner = new_owner()  # holds the runs this study creates, from their creation until they are learned
         self.id = study_id
         self.workers = workers
         self.scheduler = scheduler  # a Dask scheduler's address: each candidate's runs learn on its cluster
@@ -332,10 +334,10 @@ class Study:
         if todo:
             shown = self.display(todo) if self.display else None
             if shown is None:
-                learn(self.home, todo, self.workers, self.scheduler)
+                learn(self.home, todo, self.workers, self.scheduler, owner=self.owner)
             else:
                 with shown:
-                    learn(self.home, todo, self.workers, self.scheduler, tick=shown.tick)
+                    learn(self.home, todo, self.workers, self.scheduler, tick=shown.tick, owner=self.owner)
         per_env: dict[str, list[float]] = {}
         invalid = []
         with Ledger(self.home) as led:
@@ -374,7 +376,7 @@ class Study:
             for seed in seeds:
                 found = [r["id"] for r in mine if r["env"] == env and r["seed"] == seed]
                 ids += found[:1] or create_runs(
-                    led, tag, env, sp["algo"], seed, 1, sp["iterations"], sp["rollouts"], sp["config"]
+                    led, tag, env, sp["algo"], seed, 1, sp["iterations"], sp["rollouts"], sp["config"], owner=self.owner
                 )
         return ids
 

@@ -23,8 +23,8 @@ from chelonia.jobs import cluster
 from chelonia.model.spec import CrawlerDesign
 from chelonia.jobs.designs import load_design
 from chelonia.errors import UserError
-from chelonia.store.ledger import Ledger, lease_live, recorded_version
-from chelonia.store.owner import owning
+from chelonia.store.ledger import LeaseLost, Ledger, busy_text, lease_live, recorded_version
+from chelonia.store.owner import holding, new_owner, owning
 from chelonia.jobs.pool import run_in_pool
 from learning import protocol
 from learning.algos import ALGORITHMS, full_config
@@ -137,10 +137,14 @@ def run_id_for(tag: str, env: str, algo: str, seed: int) -> str:
 
 
 def status_of(row: dict[str, Any]) -> str:
-    """running | finished | interrupted | created: a 'running' run without a live owner was interrupted."""
+    """running | finished | interrupted | queued | created: a 'running' run without a live owner was
+    interrupted; a 'created' one held by a live command waits for a worker of it (queued)."""
     status = row["status"]
-    if status == "running" and not lease_live(row.get("lease")):
+    live = lease_live(row.get("lease"))
+    if status == "running" and not live:
         return "interrupted"
+    if status == "created" and live:
+        return "queued"
     return status
 
 
@@ -219,9 +223,8 @@ def resumable(ledger: Ledger, run_id: str, new_options: bool = False) -> dict[st
     if row["status"] == "finished":
         raise UserError(f"run {row['id']} is already finished; start a new one with `chelonia learn {row['tag']}`")
     check_same_model(row, "resuming it")
-    if status_of(row) == "running":
-        held = row["lease"]
-        raise UserError(f"run {row['id']} is running in process {held['pid']} on {held['host']}")
+    if lease_live(row["lease"]):  # running, or queued by the live command that created it
+        raise UserError(busy_text(row["id"], row["lease"], running=row["status"] == "running"))
     return row
 
 
@@ -236,9 +239,11 @@ def create_runs(
     rollouts: int,
     algo_config: dict[str, Any] | None = None,
     env_options: dict[str, Any] | None = None,
+    owner: str | None = None,
 ) -> list[str]:
     """Register `sessions` runs (seeds seed .. seed + sessions - 1) of one design; `env_options` (the
-    robot's settings) are stored with each run."""
+    robot's settings) are stored with each run; `owner`, the command that will execute them (pass it to
+    `learn`), holds each one's lease from the moment it exists."""
     tag, cfg = validate_runs(ledger, tag, env, algo, seed, sessions, iterations, rollouts, algo_config)
     ids = []
     for s in range(seed, seed + sessions):
@@ -254,6 +259,7 @@ def create_runs(
             rollouts,
             options=env_options,
             sim_version=model_version(env, env_options),
+            owner=owner,
         )
         ids.append(rid)
     return ids
@@ -274,10 +280,13 @@ def execute_run(
     on_iteration: Callable[[IterationRecord], None] | None = None,
     threads: int | None = None,
     env=None,
+    owner: str | None = None,
 ) -> dict[str, Any]:
-    """Run (or resume) one run to the end as its one owner. Safe to call in a worker process;
-    `threads` caps the simulator's threads (one per worker when workers share the cores); `env`, if
-    given, is an environment already built (the connected robot), which stays open."""
+    """Run (or resume) one run to the end as its one owner (`owner`: the command that holds it; a new
+    owner otherwise). Safe to call in a worker process; `threads` caps the simulator's threads (one per
+    worker when workers share the cores); `env`, if given, is an environment already built (the connected
+    robot), which stays open. A heartbeat that fails turns the robot's torque off at once and stops the
+    run (LeaseLost, the run interrupted)."""
     if threads is not None:
         import numba
 
@@ -288,24 +297,40 @@ def execute_run(
         if row["status"] == "finished":
             raise UserError(f"run {run_id} is already finished; start a new one with `chelonia learn {row['tag']}`")
         check_same_model(row, "resuming it")
-        with owning(ledger, [run_id]) as own:
+        built = env is None
+        halt: list[Callable[[], None]] = []  # what a failed heartbeat does first: the robot's torque off
+        with owning(ledger, [run_id], owner, on_fail=halt) as own:
             ledger.set_durable(row["env"] == "hardware")  # a committed robot trial survives a power cut
             design = load_design(ledger, row["tag"])
-            built = env is None
             if built:
                 env = environment(row["env"], design, _run_options(home, row, env_options))
             elif row["env"] == "hardware":
                 protocol.set_log_dir(env, _run_options(home, row, None)["log_dir"])
+            halt.append(lambda: _torque_off(env))
             try:
                 spec = RunSpec(row["algo"], dict(row["config"]), row["iterations"], row["rollouts"], row["seed"])
                 Runner(
                     spec, env, LedgerLog(ledger, run_id, own.owner), policy_for(env, dict(row["config"])), on_iteration
                 ).run()
                 own.finished(run_id)
+            except KeyboardInterrupt:
+                failed = own.heartbeat.failed if own.heartbeat is not None else None
+                if failed:
+                    raise LeaseLost(
+                        f"run {run_id} stopped: {failed}; resume it with `chelonia learn --resume {run_id}`"
+                    ) from None
+                raise
             finally:
                 if built:
                     protocol.close(env)
         return summary(ledger, run_id)
+
+
+def _torque_off(env) -> None:
+    """The robot's servos limp at once (a failed heartbeat, from its thread); nothing for a simulator."""
+    bus = getattr(env, "bus", None)
+    if bus is not None:
+        bus.torque_off_quietly()
 
 
 def summary(ledger: Ledger, run_id: str) -> dict[str, Any]:
@@ -336,16 +361,29 @@ def learn(
     env_options: dict[str, Any] | None = None,
     tick: Callable[[], None] | None = None,
     env=None,
+    owner: str | None = None,
 ) -> list[dict[str, Any]]:
     """Execute runs: here, in `workers` local processes, or on the Dask scheduler at `scheduler` (an
-    address, or a client already connected). `tick` is called while waiting (to refresh a progress display from the ledger); `env` is an
-    environment already built (the connected robot) that runs them here, one after another."""
+    address, or a client already connected). `tick` is called while waiting (to refresh a progress display
+    from the ledger); `env` is an environment already built (the connected robot) that runs them here, one
+    after another. `owner` (the one the runs were created with, else a new one) holds every run until it
+    has been executed, queued ones included; each is executed under that same owner."""
     check_count("--workers", workers)
+    owner = owner or new_owner()
+    with holding(home, run_ids, owner):
+        _execute(home, run_ids, workers, scheduler, env_options, tick, env, owner)
+    with Ledger(home) as ledger:
+        return [summary(ledger, rid) for rid in run_ids]
+
+
+def _execute(home, run_ids, workers, scheduler, env_options, tick, env, owner: str) -> None:
     if scheduler:
-        _learn_dask(home, run_ids, scheduler, tick)
+        _learn_dask(home, run_ids, scheduler, tick, owner)
     elif workers == 1 or len(run_ids) == 1 or env is not None:
         for rid in run_ids:
-            execute_run(home, rid, env_options, on_iteration=(lambda rec: tick()) if tick else None, env=env)
+            execute_run(
+                home, rid, env_options, on_iteration=(lambda rec: tick()) if tick else None, env=env, owner=owner
+            )
     else:
         with Ledger(home) as ledger:
             envs = {ledger.run(rid)["env"] for rid in run_ids}
@@ -354,11 +392,8 @@ def learn(
 
             compile_kernels()  # once here, not once per worker on a first run
         threads = max(1, (os.cpu_count() or 1) // workers)  # workers times threads stays within the cores
-        run_in_pool(
-            execute_run, [(str(home), rid, env_options, None, threads) for rid in run_ids], workers, threads, tick
-        )
-    with Ledger(home) as ledger:
-        return [summary(ledger, rid) for rid in run_ids]
+        calls = [(str(home), rid, env_options, None, threads, None, owner) for rid in run_ids]
+        run_in_pool(execute_run, calls, workers, threads, tick)
 
 
 # on a Dask cluster: the client owns the ledger ------------------------------------------------------
@@ -395,7 +430,7 @@ def _last_iteration(ledger: Ledger, run_id: str) -> IterationRecord | None:
     return LedgerLog(ledger, run_id).last_iteration()
 
 
-def _learn_dask(home: Path, run_ids: list[str], scheduler, tick) -> None:
+def _learn_dask(home: Path, run_ids: list[str], scheduler, tick, owner: str | None = None) -> None:
     client = cluster.connect(scheduler) if isinstance(scheduler, str) else scheduler
     with client, Ledger(home) as ledger:
         rows = {rid: ledger.run(rid) for rid in run_ids}
@@ -405,7 +440,7 @@ def _learn_dask(home: Path, run_ids: list[str], scheduler, tick) -> None:
             if r["status"] == "finished":
                 raise UserError(f"run {rid} is already finished")
             check_same_model(r, "resuming it")
-        with owning(ledger, run_ids) as own:
+        with owning(ledger, run_ids, owner) as own:
             starts = {}
             for rid, r in rows.items():
                 spec = RunSpec(r["algo"], dict(r["config"]), r["iterations"], r["rollouts"], r["seed"])

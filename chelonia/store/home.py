@@ -1,4 +1,8 @@
-"""Where chelonia keeps its ledger and artifacts: --home, else $CHELONIA_HOME, else ./outputs."""
+"""Where chelonia keeps its ledger and artifacts: --home, else $CHELONIA_HOME, else ./outputs.
+
+A home is created by the first command that writes to it — if its parent folder exists (a typo such as
+`--home /tmp/tpyo/x` is refused with one line, nothing created) or when asked to (`--init`). A command that
+only reads never creates it: a home that does not exist reads as an empty one."""
 
 from __future__ import annotations
 
@@ -14,9 +18,29 @@ def resolve_home(option: str | Path | None = None) -> Path:
     return home.resolve()
 
 
-def writable_home(option: str | Path | None = None) -> Path:
-    """The home folder, created if needed; UserError if it cannot be written."""
+def home_field(option: str | Path | None = None) -> str:
+    """Where the home was given: the option, the environment variable, or the default."""
+    return "--home" if option else "CHELONIA_HOME" if os.environ.get("CHELONIA_HOME") else "home"
+
+
+def checked_home(option: str | Path | None = None, init: bool = False) -> Path:
+    """The home folder, if it exists or its parent folder does (or `init`); UserError naming the field,
+    the value and why otherwise. Creates nothing."""
     home = resolve_home(option)
+    if not init and not home.exists() and not home.parent.is_dir():
+        raise UserError(
+            f"{home_field(option)} {home}: its parent folder {home.parent} does not exist; check the path, or "
+            f"create the home with its parents by adding --init"
+        )
+    if home.exists() and not home.is_dir():
+        raise UserError(f"{home_field(option)} {home}: is a file, not a folder")
+    return home
+
+
+def writable_home(option: str | Path | None = None, init: bool = True) -> Path:
+    """The home folder, created if needed (with its parents only with `init`; else the parent must
+    exist, see `checked_home`); UserError if it cannot be written."""
+    home = checked_home(option, init)
     try:
         home.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=home, prefix=".probe-"):
@@ -26,10 +50,7 @@ def writable_home(option: str | Path | None = None) -> Path:
     return home
 
 
-def readable_home(option: str | Path | None = None) -> tuple[Path, bool]:
-    """The home folder for a command that only reads, and whether it can be written (a read-only
-    home still lists and shows what it holds)."""
-    try:
-        return writable_home(option), True
-    except UserError:
-        return resolve_home(option), False
+def readable_home(option: str | Path | None = None, init: bool = True) -> Path:
+    """The home folder for a command that only reads: checked as `checked_home`, never created (a
+    read-only home, or one that does not exist yet, still lists and shows what it holds)."""
+    return checked_home(option, init)

@@ -1,18 +1,32 @@
 """The SQLite ledger: designs, artifacts, runs, iterations, rollouts and evaluations.
 
-One database, $CHELONIA_HOME/chelonia.sqlite, in WAL mode with a busy timeout so several
-processes can write at once. Transactions are short: every rollout is its own commit. Results are
-append-only: a rollout, an iteration or an evaluation result is added once and never replaced.
-A run has one owner at a time: a lease row with a heartbeat; every rollout the owner commits
-checks, in the same transaction, that the lease is still its own.
+One database, $CHELONIA_HOME/chelonia.sqlite, in WAL mode so several processes can read while one writes.
+Transactions are short: every rollout is its own commit. Results are append-only: a rollout, an
+iteration or an evaluation result is added once and never replaced.
+
+Contracts:
+- One owner per run: a lease row with a heartbeat. A run is leased from the moment it is created by the
+  command that will execute it (`add_run(owner=...)`); every rollout the owner commits checks, in the
+  same transaction, that the lease is still its own. On the owner's host a lease lives as long as its
+  process (a stopped process is not dead); from another host, while its heartbeat is fresh (`lease_live`).
+- One writer at a time among chelonia processes, and who it is: each write transaction holds an flock on
+  `chelonia.sqlite.writer`, which names the holder (pid, host, command). A writer that has to wait says
+  whom it waits for on stderr, and waits; it never fails with a guess.
+- A home travels: design folders are stored relative to the home and read relative to wherever the
+  home is now.
+- The schema changes only when asked: a read-only connection never writes (an older schema is read
+  through temporary views and tables in memory); a writing connection to an older ledger says so on
+  stderr and keeps a copy of it, `chelonia.sqlite.schema-N.bak`, before it migrates.
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import socket
 import sqlite3
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,10 +34,13 @@ from typing import Any, Callable, TypeVar
 
 from chelonia.errors import UserError
 
-SCHEMA = 5
+SCHEMA = 6
 DB_NAME = "chelonia.sqlite"
-LEASE_S = 30.0  # a lease whose heartbeat is older than this is stale and may be taken over
-OPEN_RETRY_S = 30.0  # how long opening a busy new ledger is retried
+WRITER_SUFFIX = ".writer"  # chelonia.sqlite.writer: the flock of the one writer, and who holds it
+LEASE_S = 30.0  # a lease from another host whose heartbeat is older than this is stale and may be taken over
+OPEN_RETRY_S = 30.0  # how long a busy SQLite lock (a writer that is not chelonia) is retried
+WAIT_NOTICE_S = 2.0  # a writer waiting this long for another says whom it waits for
+WAIT_REPEAT_S = 60.0  # ... and says it again this often
 
 DDL = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -61,9 +78,10 @@ CREATE TABLE IF NOT EXISTS candidates (
     PRIMARY KEY (study, n));
 CREATE INDEX IF NOT EXISTS runs_tag ON runs (tag);
 """
-# columns added since schema 1: (table, column, declaration); sim_version (schema 3): the simulator model;
-# schema 4 added the tables of co-design studies and their candidates (chelonia.store.studies); schema 5 each
-# candidate's secondary objectives (NULL for candidates recorded before)
+# The schemas: 1 the tables of DDL up to eval_results; 2 the leases table and each run's and evaluation's
+# options; 3 sim_version, the simulator model; 4 the tables of co-design studies and their candidates
+# (chelonia.store.studies); 5 each candidate's secondary objectives (NULL for candidates recorded before);
+# 6 design folders relative to the home (`designs/<tag>`; older rows held absolute paths).
 ADDED_COLUMNS = (
     ("runs", "options", "TEXT"),
     ("evaluations", "options", "TEXT"),
@@ -73,6 +91,11 @@ ADDED_COLUMNS = (
 )
 
 T = TypeVar("T")
+
+
+def announce(text: str) -> None:
+    """A line for the user on stderr: a migration, a wait for another writer."""
+    print(text, file=sys.stderr, flush=True)
 
 
 class RunBusy(UserError):
@@ -91,7 +114,7 @@ class DesignRow:
     parent: str | None
     spec: dict[str, Any]
     fin: str
-    folder: str
+    folder: str  # absolute: the design's folder in this home, wherever the home is now
     created: float
 
 
@@ -101,7 +124,7 @@ def _locked(e: sqlite3.OperationalError) -> bool:
 
 
 def _retry_busy(step: Callable[[], T]) -> T:
-    """Run `step`, retrying while another process holds the database (a new home opened at once)."""
+    """Run `step`, retrying while a process that is not chelonia holds the database's own lock."""
     deadline = time.monotonic() + OPEN_RETRY_S
     delay = 0.01
     while True:
@@ -114,15 +137,108 @@ def _retry_busy(step: Callable[[], T]) -> T:
             delay = min(delay * 2, 0.5)
 
 
+def this_command() -> str:
+    """This process's command line, short, as the writer's lock names it."""
+    args = list(sys.argv)
+    if args and Path(args[0]).name in ("__main__.py", "chelonia"):
+        args[0] = "chelonia"
+    text = " ".join(args) or "python"
+    return text if len(text) <= 160 else text[:157] + "..."
+
+
+def schema_of(db: sqlite3.Connection) -> int | None:
+    """The schema of an open ledger: None for an empty database (a new ledger)."""
+    tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+    if not tables:
+        return None
+    if "meta" not in tables:
+        return 1
+    row = db.execute("SELECT value FROM meta WHERE key='schema'").fetchone()
+    return int(row[0]) if row else 1
+
+
+class WriterLock:
+    """One writer at a time among chelonia processes, and who it is: an flock on `path`, whose content
+    is the holder's pid, host, command and since when. The kernel drops the flock of a process that
+    dies (kill -9 included), so a waiter waits only for a live holder — and says whom it waits for."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.fd: int | None = None
+        self.depth = 0
+
+    def __enter__(self) -> "WriterLock":
+        if self.depth == 0:
+            if self.fd is None:
+                self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            self._acquire(self.fd)
+            holder = {"pid": os.getpid(), "host": socket.gethostname(), "command": this_command(), "since": time.time()}
+            data = (json.dumps(holder) + "\n").encode()
+            os.ftruncate(self.fd, 0)
+            os.pwrite(self.fd, data, 0)
+        self.depth += 1
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.depth -= 1
+        if self.depth == 0 and self.fd is not None:
+            fcntl.flock(self.fd, fcntl.LOCK_UN)
+
+    def close(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+            self.depth = 0
+
+    def _acquire(self, fd: int) -> None:
+        t0 = time.monotonic()
+        told = None
+        delay = 0.0005
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                return
+            except BlockingIOError:
+                pass
+            now = time.monotonic()
+            if now - t0 >= WAIT_NOTICE_S and (told is None or now - told >= WAIT_REPEAT_S):
+                announce(self.waiting_for(now - t0))
+                told = now
+            time.sleep(delay)
+            delay = min(delay * 2, 0.05 if now - t0 < WAIT_NOTICE_S else 0.2)
+
+    def holder(self) -> dict[str, Any] | None:
+        """Who holds (or last held) the lock, as it wrote itself down."""
+        try:
+            return json.loads(self.path.read_text() or "null")
+        except (OSError, ValueError):
+            return None
+
+    def waiting_for(self, waited_s: float) -> str:
+        db = self.path.with_name(self.path.name.removesuffix(WRITER_SUFFIX))
+        h = self.holder()
+        if not h:
+            return f"ledger {db} is being written by another process; waiting ({waited_s:.0f} s so far)"
+        pid, host = h.get("pid"), h.get("host")
+        held = time.time() - float(h.get("since") or time.time())
+        text = f"ledger {db} is held by process {pid} ({h.get('command')}) on {host} for {held:.0f} s"
+        if host == socket.gethostname() and process_state(pid) == "T":
+            text += f"; that process is stopped (Ctrl-Z or SIGSTOP): `kill -CONT {pid}` lets it go on"
+        return text + f"; waiting ({waited_s:.0f} s so far)"
+
+
 class Ledger:
     """A connection to the ledger of one home folder. `read_only` opens an existing ledger without
-    writing anything (a read-only home still lists and shows); `durable` makes every commit reach the
-    disk before it returns (synchronous = FULL: a power cut loses no committed robot trial)."""
+    writing anything — not even a migration: an older schema is read through temporary views (a missing
+    ledger reads as an empty one, in memory); `durable` makes every commit reach the disk before it
+    returns (synchronous = FULL: a power cut loses no committed robot trial)."""
 
     def __init__(self, home: Path, read_only: bool = False, durable: bool = False):
         self.home = Path(home)
         self.path = self.home / DB_NAME
         self.read_only = read_only
+        self.writer = WriterLock(self.home / (DB_NAME + WRITER_SUFFIX))
+        self.schema: int = SCHEMA  # the schema of the file (older when read read-only)
         try:
             if read_only:
                 self.db = self._open_read_only()
@@ -130,10 +246,11 @@ class Ledger:
                 self.home.mkdir(parents=True, exist_ok=True)
                 self.db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
                 self.db.execute("PRAGMA busy_timeout = 30000")
-                _retry_busy(lambda: self.db.execute("PRAGMA journal_mode = WAL"))
                 self.set_durable(durable)
-                _retry_busy(self._migrate)
+                with self.writer:
+                    _retry_busy(self._open_for_writing)
         except sqlite3.DatabaseError as e:
+            self.writer.close()
             damaged = "not a database" in str(e) or "malformed" in str(e)
             raise UserError(
                 f"ledger {self.path}: cannot open ({e})"
@@ -144,9 +261,7 @@ class Ledger:
                 )
             ) from None
         self.db.row_factory = sqlite3.Row
-        self.has_leases = (
-            self.db.execute("SELECT 1 FROM sqlite_master WHERE type='table' AND name='leases'").fetchone() is not None
-        )
+        self.has_leases = True  # every table is there (an older one read-only: as an empty temporary table)
 
     def _open_read_only(self) -> sqlite3.Connection:
         if not self.path.exists():  # nothing recorded yet: an empty ledger in memory
@@ -159,7 +274,8 @@ class Ledger:
                 db = sqlite3.connect(
                     f"{self.path.resolve().as_uri()}?{mode}", uri=True, timeout=30.0, isolation_level=None
                 )
-                self._check_schema(db)
+                self.schema = self._check_schema(db)
+                self._adapt(db)
                 return db
             except sqlite3.OperationalError:
                 if db is not None:
@@ -168,19 +284,58 @@ class Ledger:
                     raise
         raise AssertionError("unreachable")
 
-    def _check_schema(self, db: sqlite3.Connection) -> None:
-        have = db.execute("SELECT name FROM sqlite_master WHERE type='table' AND name='meta'").fetchone()
-        if have:
-            row = db.execute("SELECT value FROM meta WHERE key='schema'").fetchone()
-            version = int(row[0]) if row else SCHEMA
-            if version > SCHEMA:
-                raise UserError(
-                    f"ledger {self.path} has schema {version}, newer than this chelonia reads "
-                    f"({SCHEMA}); upgrade chelonia"
-                )
+    def _check_schema(self, db: sqlite3.Connection) -> int:
+        version = schema_of(db)
+        if version is not None and version > SCHEMA:
+            raise UserError(
+                f"ledger {self.path} has schema {version}, newer than this chelonia reads ({SCHEMA}); upgrade chelonia"
+            )
+        return SCHEMA if version is None else version
 
-    def _migrate(self) -> None:
-        self._check_schema(self.db)
+    @staticmethod
+    def _adapt(db: sqlite3.Connection) -> None:
+        """An older ledger, read-only, as if it had this schema: its missing tables as empty temporary
+        tables and its tables that lack a column as temporary views with that column NULL. Temporary
+        objects live in memory; the file is not touched."""
+        have = {r[0] for r in db.execute("SELECT name FROM main.sqlite_master WHERE type='table'")}
+        for stmt in DDL.strip().split(";"):
+            words = stmt.split()
+            if words[:2] == ["CREATE", "TABLE"] and words[5].split("(")[0] not in have:
+                db.execute(stmt.replace("CREATE TABLE IF NOT EXISTS", "CREATE TEMP TABLE", 1))
+        missing: dict[str, list[str]] = {}
+        for table, column, _ in ADDED_COLUMNS:
+            if table in have and column not in {r[1] for r in db.execute(f"PRAGMA main.table_info({table})")}:
+                missing.setdefault(table, []).append(column)
+        for table, columns in missing.items():
+            extra = ", ".join(f"NULL AS {c}" for c in columns)
+            db.execute(f"CREATE TEMP VIEW {table} AS SELECT *, {extra} FROM main.{table}")
+
+    def _open_for_writing(self) -> None:
+        """A new ledger gets this schema; an older one is migrated after saying so, a copy kept."""
+        version = schema_of(self.db)
+        if version is None:
+            self.db.execute("PRAGMA journal_mode = WAL")
+            self._migrate(None)
+            return
+        self.schema = self._check_schema(self.db)
+        if version < SCHEMA:
+            backup = self.path.with_name(f"{DB_NAME}.schema-{version}.bak")
+            announce(
+                f"ledger {self.path}: migrating schema {version} -> {SCHEMA}, as this command writes to it "
+                f"(older chelonia versions will not open it again); the old ledger is kept as {backup}"
+            )
+            if not backup.exists():
+                tmp = backup.with_name(backup.name + ".tmp")
+                target = sqlite3.connect(tmp)
+                try:
+                    self.db.backup(target)
+                finally:
+                    target.close()
+                os.replace(tmp, backup)
+            self._migrate(version)
+            self.schema = SCHEMA
+
+    def _migrate(self, version: int | None) -> None:
         with self.transaction():
             for stmt in DDL.strip().split(";"):
                 if stmt.strip():
@@ -189,7 +344,13 @@ class Ledger:
                 have = {r[1] for r in self.db.execute(f"PRAGMA table_info({table})")}
                 if column not in have:
                     self.db.execute(f"ALTER TABLE {table} ADD COLUMN {column} {decl}")
+            if version is not None and version < 6:  # design folders relative to the home
+                for tag, folder in self.db.execute("SELECT tag, folder FROM designs").fetchall():
+                    relative = _relative_folder(self.home, tag, folder)
+                    if relative != folder:
+                        self.db.execute("UPDATE designs SET folder=? WHERE tag=?", (relative, tag))
             self.db.execute("INSERT OR REPLACE INTO meta VALUES ('schema', ?)", (str(SCHEMA),))
+            self.db.execute(f"PRAGMA user_version = {SCHEMA}")
 
     def set_durable(self, durable: bool) -> None:
         self.db.execute(f"PRAGMA synchronous = {'FULL' if durable else 'NORMAL'}")
@@ -201,6 +362,7 @@ class Ledger:
 
     def close(self) -> None:
         self.db.close()
+        self.writer.close()
 
     def __enter__(self) -> "Ledger":
         return self
@@ -209,21 +371,30 @@ class Ledger:
         self.close()
 
     class _Tx:
-        def __init__(self, db: sqlite3.Connection):
+        def __init__(self, db: sqlite3.Connection, writer: WriterLock):
             self.db = db
+            self.writer = writer
 
         def __enter__(self):
-            self.db.execute("BEGIN IMMEDIATE")
+            self.writer.__enter__()
+            try:
+                _retry_busy(lambda: self.db.execute("BEGIN IMMEDIATE"))
+            except BaseException:
+                self.writer.__exit__()
+                raise
             return self.db
 
         def __exit__(self, kind, value, tb):
-            self.db.execute("COMMIT" if kind is None else "ROLLBACK")
+            try:
+                self.db.execute("COMMIT" if kind is None else "ROLLBACK")
+            finally:
+                self.writer.__exit__()
 
     def transaction(self) -> "_Tx":
-        """A short write transaction (BEGIN IMMEDIATE ... COMMIT)."""
+        """A short write transaction (BEGIN IMMEDIATE ... COMMIT) under the writer's lock."""
         if self.read_only:
             raise UserError(f"ledger {self.path}: opened read-only; this command needs to write to it")
-        return Ledger._Tx(self.db)
+        return Ledger._Tx(self.db, self.writer)
 
     # designs --------------------------------------------------------------------------------------
     def add_design(
@@ -238,12 +409,13 @@ class Ledger:
         artifacts: dict[str, str],
     ) -> None:
         """Register a design; a tag seen before keeps its first label, parent and creation time (lineage
-        changes only through `set_lineage`)."""
+        changes only through `set_lineage`). A folder inside the home is stored relative to it."""
+        stored = _relative_folder(self.home, tag, folder)
         with self.transaction() as db:
             db.execute(
                 "INSERT INTO designs VALUES (?,?,?,?,?,?,?,?) ON CONFLICT (tag) DO UPDATE SET "
                 "body_tag=excluded.body_tag, spec=excluded.spec, fin=excluded.fin, folder=excluded.folder",
-                (tag, body_tag, label, parent, json.dumps(spec, sort_keys=True), fin, folder, time.time()),
+                (tag, body_tag, label, parent, json.dumps(spec, sort_keys=True), fin, stored, time.time()),
             )
             db.execute("DELETE FROM artifacts WHERE tag=?", (tag,))
             db.executemany("INSERT INTO artifacts VALUES (?,?,?)", [(tag, p, h) for p, h in artifacts.items()])
@@ -274,9 +446,18 @@ class Ledger:
             row["parent"],
             json.loads(row["spec"]),
             row["fin"],
-            row["folder"],
+            self.folder_of(row["tag"], row["folder"]),
             row["created"],
         )
+
+    def folder_of(self, tag: str, stored: str) -> str:
+        """A design's folder in this home, as an absolute path: a relative one (schema 6) is in the home
+        wherever it is now; an absolute one of an older ledger that names some home's `designs/<tag>` is
+        this home's own (the home was moved or copied); any other is taken as it is."""
+        p = Path(stored)
+        if not p.is_absolute() or p.parts[-2:] == ("designs", tag):
+            p = self.home / (p if not p.is_absolute() else Path("designs", tag))
+        return os.path.abspath(p)
 
     def designs(self) -> list[DesignRow]:
         return [self._design(r) for r in self.db.execute("SELECT * FROM designs ORDER BY created, tag")]
@@ -329,11 +510,16 @@ class Ledger:
         rollouts: int,
         options: dict | None = None,
         sim_version: str | None = None,
+        owner: str | None = None,
     ) -> None:
         """Register a run; `options` are the environment's (the robot's port, camera, ...), kept for resume;
-        `sim_version` is the simulator model that runs it (None for the robot)."""
+        `sim_version` is the simulator model that runs it (None for the robot); `owner`, the command that
+        will execute it, holds its lease from this moment (in the same transaction)."""
         now = time.time()
+        host, pid = host_pid()
         with self.transaction() as db:
+            if owner is not None:
+                db.execute("INSERT INTO leases VALUES (?,?,?,?,?,?)", (run_id, owner, host, pid, now, now))
             db.execute(
                 "INSERT INTO runs (id, tag, env, algo, config, seed, status, iterations, rollouts, pid, host, "
                 "created, updated, options, sim_version) VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
@@ -401,41 +587,65 @@ class Ledger:
         row = self.db.execute("SELECT * FROM leases WHERE run=?", (run_id,)).fetchone()
         return dict(row) if row else None
 
+    def _take(self, db: sqlite3.Connection, run_id: str, owner: str, now: float) -> None:
+        """Make `owner` the run's lease holder (this process, now); RunBusy if another live owner holds it,
+        UserError if the run is finished."""
+        held = db.execute("SELECT * FROM leases WHERE run=?", (run_id,)).fetchone()
+        status = db.execute("SELECT status FROM runs WHERE id=?", (run_id,)).fetchone()
+        if held is not None and held["owner"] != owner and lease_live(dict(held), now):
+            raise RunBusy(busy_text(run_id, dict(held), status is not None and status["status"] == "running", now))
+        if status is not None and status["status"] == "finished":
+            raise UserError(f"run {run_id} is already finished")
+        host, pid = host_pid()  # `acquired`: when this process took it (a pid reused since is not this process)
+        db.execute("INSERT OR REPLACE INTO leases VALUES (?,?,?,?,?,?)", (run_id, owner, host, pid, now, now))
+
     def claim(self, run_id: str, owner: str) -> None:
-        """Make `owner` the run's one owner, atomically; RunBusy if another live owner holds it."""
+        """Make `owner` the run's one owner and executor (this process), atomically; RunBusy if another
+        live owner holds it. The owner that created the run (or holds it queued) claims it as its own."""
         host, pid = host_pid()
         now = time.time()
         with self.transaction() as db:
-            held = db.execute("SELECT * FROM leases WHERE run=?", (run_id,)).fetchone()
-            if held is not None and held["owner"] != owner and lease_live(dict(held), now):
-                raise RunBusy(
-                    f"run {run_id} is running in process {held['pid']} on {held['host']} "
-                    f"(heartbeat {now - held['heartbeat']:.0f} s ago); wait for it or stop it first"
-                )
-            status = db.execute("SELECT status FROM runs WHERE id=?", (run_id,)).fetchone()
-            if status is not None and status["status"] == "finished":
-                raise UserError(f"run {run_id} is already finished")
-            db.execute("INSERT OR REPLACE INTO leases VALUES (?,?,?,?,?,?)", (run_id, owner, host, pid, now, now))
+            self._take(db, run_id, owner, now)
             db.execute(
                 "UPDATE runs SET status='running', pid=?, host=?, updated=? WHERE id=?", (pid, host, now, run_id)
             )
 
-    def heartbeat(self, run_ids: list[str], owner: str) -> list[str]:
-        """Refresh the owner's leases; the run ids whose lease it no longer holds."""
-        lost = []
+    def hold(self, run_ids: list[str], owner: str) -> None:
+        """Make `owner` the holder of every run, all or none (RunBusy names the first one held by a live
+        owner), without changing their status: the runs a command will execute, queued ones included."""
+        now = time.time()
         with self.transaction() as db:
             for rid in run_ids:
-                cur = db.execute("UPDATE leases SET heartbeat=? WHERE run=? AND owner=?", (time.time(), rid, owner))
-                if cur.rowcount == 0:
-                    lost.append(rid)
-        return lost
+                held = db.execute("SELECT owner FROM leases WHERE run=?", (rid,)).fetchone()
+                if held is None or held["owner"] != owner:
+                    self._take(db, rid, owner, now)
 
-    def release(self, run_id: str, owner: str, status: str) -> None:
-        """Give the run up with its new status (finished or interrupted), if `owner` still holds it."""
+    def heartbeat(self, run_ids: list[str], owner: str) -> tuple[list[str], list[str]]:
+        """Refresh the owner's leases: (the run ids now held by another owner, those held by no one — given
+        back, e.g. finished by a worker of this owner)."""
+        taken, free = [], []
+        now = time.time()
+        with self.transaction() as db:
+            for rid in run_ids:
+                cur = db.execute("UPDATE leases SET heartbeat=? WHERE run=? AND owner=?", (now, rid, owner))
+                if cur.rowcount == 0:
+                    other = db.execute("SELECT 1 FROM leases WHERE run=?", (rid,)).fetchone()
+                    (taken if other is not None else free).append(rid)
+        return taken, free
+
+    def release(self, run_id: str, owner: str, status: str | None) -> None:
+        """Give the run up, if `owner` still holds it, with its new status (finished or interrupted); None
+        keeps the status, except that a run left running is interrupted."""
         with self.transaction() as db:
             cur = db.execute("DELETE FROM leases WHERE run=? AND owner=?", (run_id, owner))
             if cur.rowcount:
-                db.execute("UPDATE runs SET status=?, updated=? WHERE id=?", (status, time.time(), run_id))
+                if status is None:
+                    db.execute(
+                        "UPDATE runs SET status='interrupted', updated=? WHERE id=? AND status='running'",
+                        (time.time(), run_id),
+                    )
+                else:
+                    db.execute("UPDATE runs SET status=?, updated=? WHERE id=?", (status, time.time(), run_id))
 
     def _owned(self, db: sqlite3.Connection, run_id: str, owner: str | None) -> None:
         if owner is None:
@@ -651,8 +861,33 @@ def host_pid() -> tuple[str, int]:
     return socket.gethostname(), os.getpid()
 
 
-def pid_alive(pid: int | None) -> bool:
-    """Whether process `pid` on this host is alive (a zombie, finished but not yet reaped, is not)."""
+def process_state(pid: int | None) -> str | None:
+    """The state letter of process `pid` on this host (R, S, T stopped, Z zombie, ...), None if there is none."""
+    if not pid:
+        return None
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(") ", 1)[-1][:1]
+    except OSError:
+        return None
+
+
+def process_started(pid: int) -> float | None:
+    """When process `pid` on this host started (epoch seconds), if /proc says."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            ticks = int(f.read().rsplit(") ", 1)[-1].split()[19])
+        with open("/proc/stat") as f:
+            boot = next(int(line.split()[1]) for line in f if line.startswith("btime "))
+        return boot + ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, StopIteration):
+        return None
+
+
+def pid_alive(pid: int | None, since: float | None = None) -> bool:
+    """Whether process `pid` on this host is alive: it exists, is not a zombie (finished but not yet
+    reaped) and — given `since`, when it took its lease — started before then (not a new process that
+    was given a dead one's pid). A stopped process (Ctrl-Z, SIGSTOP) is alive."""
     if not pid:
         return False
     try:
@@ -660,18 +895,51 @@ def pid_alive(pid: int | None) -> bool:
     except ProcessLookupError:
         return False
     except PermissionError:
-        return True
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().split(") ")[-1][:1] != "Z"
-    except OSError:
-        return True
+        pass
+    if process_state(pid) == "Z":
+        return False
+    started = process_started(pid) if since is not None else None
+    return started is None or since is None or started <= since + 2.0
 
 
 def lease_live(lease: dict[str, Any] | None, now: float | None = None) -> bool:
-    """A lease is live while its heartbeat is fresh and, on this host, its process exists."""
+    """Whether a lease's owner lives. On this host: while its process does, however old the heartbeat
+    (a stopped process is not dead, a dead one is dead at once). From another host, which this one
+    cannot look into: while its heartbeat is fresher than LEASE_S."""
     if lease is None:
         return False
-    if (now or time.time()) - lease["heartbeat"] > LEASE_S:
-        return False
-    return lease["host"] != socket.gethostname() or pid_alive(lease["pid"])
+    if lease["host"] == socket.gethostname():
+        return pid_alive(lease["pid"], lease.get("acquired"))
+    return (now or time.time()) - lease["heartbeat"] <= LEASE_S
+
+
+def busy_text(run_id: str, held: dict[str, Any], running: bool = True, now: float | None = None) -> str:
+    """The one line that refuses to run a run another live owner holds (`running`: executing already;
+    else queued by a command that holds it and will execute it)."""
+    now = now or time.time()
+    where = f"process {held['pid']} on {held['host']}"
+    if held["host"] == socket.gethostname() and process_state(held["pid"]) == "T":
+        where += " (stopped; `kill -CONT` lets it go on)"
+    doing = "running in" if running else "queued in"
+    tail = "" if running else ", which holds it and will execute it"
+    return (
+        f"run {run_id} is {doing} {where}{tail} (heartbeat {now - held['heartbeat']:.0f} s ago); "
+        f"wait for it or stop it first"
+    )
+
+
+def _relative_folder(home: Path, tag: str, folder: str) -> str:
+    """A design folder as the ledger stores it: relative to the home when it is inside it, or when it is
+    some home's `designs/<tag>` (an absolute path of an older ledger, written before the home moved)."""
+    p = Path(folder)
+    if not p.is_absolute():
+        return folder
+    try:
+        return p.relative_to(Path(os.path.abspath(home))).as_posix()
+    except ValueError:
+        pass
+    try:
+        return p.relative_to(Path(home).resolve()).as_posix()
+    except ValueError:
+        pass
+    return f"designs/{tag}" if p.parts[-2:] == ("designs", tag) else folder
