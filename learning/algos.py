@@ -4,6 +4,7 @@ given on the command line or in a TOML file).
 A run's config is one flat dict: the policy's options (T, J, basis) and the learner's fields
 (learning.groups.GroupsConfig, learning.baselines.PowerConfig, CmaConfig, RandomConfig). Every
 value is checked against its field's type and range; a ValueError names the option."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -53,7 +54,9 @@ def _check_type(key: str, value: Any, kind: Any) -> Any:
     try:
         return tuple(tuple(_check_type(key, j, int) for j in g) for g in value)
     except (TypeError, ValueError):
-        raise ValueError(f"{key} = {value!r}: must be a list of lists of joint indices, e.g. [[0, 1], [2, 3]]") from None
+        raise ValueError(
+            f"{key} = {value!r}: must be a list of lists of joint indices, e.g. [[0, 1], [2, 3]]"
+        ) from None
 
 
 def _fields(name: str) -> dict[str, Any]:
@@ -123,21 +126,34 @@ def parse_sets(items: list[str]) -> dict[str, Any]:
     return out
 
 
+MAX_CONFIG_BYTES = 2**20  # a learner options file is a few lines
+
+
 def load_config_file(path: Path, name: str) -> dict[str, Any]:
     """Options from a TOML file: top-level keys, and those of a table named after the algorithm
     (e.g. [groups]) over them; tables for the other algorithms are ignored."""
     try:
+        size = Path(path).stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise ValueError(f"{size} bytes; a learner options file is at most {MAX_CONFIG_BYTES // 2**10} KiB")
         data = tomllib.loads(Path(path).read_text())
     except OSError as e:
         raise ValueError(f"cannot read it ({e.strerror})") from None
-    except tomllib.TOMLDecodeError as e:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ValueError(f"not valid TOML ({e})") from None
+    except RecursionError:
+        raise ValueError("not valid TOML (nested too deeply)") from None
     top = {k: v for k, v in data.items() if not (isinstance(v, dict) and k in ALGORITHMS)}
     return {**top, **data.get(name, {})}
 
 
-def make_algorithm(name: str, policy: PeriodicPolicy, rng: np.random.Generator,
-                   config: dict[str, Any] | None = None, mean0: np.ndarray | None = None):
+def make_algorithm(
+    name: str,
+    policy: PeriodicPolicy,
+    rng: np.random.Generator,
+    config: dict[str, Any] | None = None,
+    mean0: np.ndarray | None = None,
+):
     """A learner with ask(rng) / tell(theta, rewards, valid) / mean() / state() / load_state()."""
     cfg = config_of(name, config)
     if name == "groups":

@@ -313,7 +313,7 @@ def test_a_home_that_cannot_be_written_is_read_without_writing(with_design, monk
     run_cli("learn", tag, *FAST, home=home, check=True)
     before = {p.name: p.read_bytes() for p in home.iterdir() if p.is_file()}
 
-    def unwritable(option=None):
+    def unwritable(option=None, init=True):
         raise UserError(f"--home {option}: cannot write there (Read-only file system)")
 
     connect = sqlite3.connect
@@ -414,10 +414,15 @@ def test_markup_in_user_text_is_printed_as_is(with_design):
 def test_design_show_does_not_claim_checks_it_cannot_see(with_design):
     home, tag = with_design
     code, out, _ = run_here("design", "show", tag, "--json", home=home)
-    (Path(json.loads(out)["folder"]) / "design.json").unlink()
+    meta = Path(json.loads(out)["folder"]) / "design.json"
+    meta.write_text("{damaged")
     code, out, _ = run_here("design", "show", tag, home=home)
     assert code == 0 and "checks: unknown" in out and "all passed" not in out
     assert json.loads(run_here("design", "show", tag, "--json", home=home)[1])["checks"] is None
+    meta.unlink()  # missing: named as missing, one line
+    code, out, err = run_here("design", "show", tag, home=home)
+    assert code == 2 and err.strip().splitlines() == [f"error: design {tag}: {meta} is missing (deleted, or not "
+                                                      f"copied with the home); restore it from a copy of the home"]
 
 
 def test_refused_numbers_are_one_line_and_record_nothing(with_design):

@@ -30,6 +30,9 @@ FIN_SHAPES = ("caretta", "natator", "rectangle", "ellipse", "family", "traced")
 RIVET_GRIP_MM = 6.5  # material an OLLO-type 4 mm rivet clamps
 
 
+MAX_TOML_BYTES = 2**20  # a design file is a few KiB; anything far larger is not one
+
+
 @dataclass(frozen=True)
 class Body:
     length_mm: float = param(200.0, "mm", "body plate length, tail to nose", lo=120, hi=400)
@@ -338,11 +341,18 @@ class CrawlerDesign:
     @classmethod
     def from_toml(cls, path: Path) -> "CrawlerDesign":
         try:
+            size = Path(path).stat().st_size
+            if size > MAX_TOML_BYTES:
+                raise DesignError(
+                    f"--from {path}: {size} bytes; a TOML design file is at most {MAX_TOML_BYTES // 2**10} KiB"
+                )
             data = tomllib.loads(Path(path).read_text())
         except FileNotFoundError:
             raise DesignError(f"--from {path}: no such file") from None
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
             raise DesignError(f"--from {path}: not a TOML design file ({e})") from None
+        except RecursionError:
+            raise DesignError(f"--from {path}: not a TOML design file (nested too deeply)") from None
         label = data.pop("label", "")
         parent = data.pop("parent", None)
         schema = data.pop("schema", SPEC_SCHEMA)

@@ -46,17 +46,17 @@ class Heartbeat:
         home: Path,
         owner: str,
         run_ids: list[str],
-        every_s: float = HEARTBEAT_S,
-        fail_s: float = FAIL_S,
+        every_s: float | None = None,
+        fail_s: float | None = None,
         on_fail: list[Callable[[], None]] | None = None,
         interrupt: bool = True,
     ):
         self.home = Path(home)
         self.owner = owner
         self.run_ids = list(run_ids)
-        self.every_s = every_s
-        self.fail_s = fail_s
-        self.on_fail = list(on_fail or [])
+        self.every_s = HEARTBEAT_S if every_s is None else every_s
+        self.fail_s = FAIL_S if fail_s is None else fail_s
+        self.on_fail = on_fail if on_fail is not None else []  # the caller's list: hooks added later count
         self.interrupt = interrupt and threading.current_thread() is threading.main_thread()
         self.lost: set[str] = set()
         self.failed: str | None = None
