@@ -252,11 +252,15 @@ class Ledger:
         except sqlite3.DatabaseError as e:
             self.writer.close()
             damaged = "not a database" in str(e) or "malformed" in str(e)
+            locked = isinstance(e, sqlite3.OperationalError) and _locked(e)
             raise UserError(
                 f"ledger {self.path}: cannot open ({e})"
                 + (
                     "; the file is damaged: restore it from a backup or choose another --home"
                     if damaged
+                    else f"; a program that is not this chelonia (an sqlite3 shell, an older chelonia?) has held "
+                    f"it for over {OPEN_RETRY_S:.0f} s: close it and try again"
+                    if locked
                     else "; is the disk full or the folder not writable?"
                 )
             ) from None
@@ -917,15 +921,14 @@ def busy_text(run_id: str, held: dict[str, Any], running: bool = True, now: floa
     """The one line that refuses to run a run another live owner holds (`running`: executing already;
     else queued by a command that holds it and will execute it)."""
     now = now or time.time()
-    where = f"process {held['pid']} on {held['host']}"
-    if held["host"] == socket.gethostname() and process_state(held["pid"]) == "T":
-        where += " (stopped; `kill -CONT` lets it go on)"
+    pid = held["pid"]
     doing = "running in" if running else "queued in"
-    tail = "" if running else ", which holds it and will execute it"
-    return (
-        f"run {run_id} is {doing} {where}{tail} (heartbeat {now - held['heartbeat']:.0f} s ago); "
-        f"wait for it or stop it first"
-    )
+    text = f"run {run_id} is {doing} process {pid} on {held['host']}"
+    if not running:
+        text += ", which holds it and will execute it"
+    if held["host"] == socket.gethostname() and process_state(pid) == "T":
+        text += f"; that process is stopped (`kill -CONT {pid}` lets it go on)"
+    return text + f"; heartbeat {now - held['heartbeat']:.0f} s ago; wait for it or stop it first"
 
 
 def _relative_folder(home: Path, tag: str, folder: str) -> str:
