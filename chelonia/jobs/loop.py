@@ -52,14 +52,25 @@ def check_count(option: str, value: int) -> None:
 
 class LedgerLog:
     """learning.runner.RunLog on the ledger: one short transaction per rollout and per iteration,
-    each checking that `owner` still holds the run."""
+    each checking that `owner` still holds the run. `failed`, if given, says why the run must stop (a
+    heartbeat that failed): nothing more is committed, LeaseLost instead — the stop of last resort, when
+    the main thread cannot be interrupted (SIGINT ignored, as under nohup)."""
 
-    def __init__(self, ledger: Ledger, run_id: str, owner: str | None = None):
+    def __init__(
+        self, ledger: Ledger, run_id: str, owner: str | None = None, failed: Callable[[], str | None] | None = None
+    ):
         self.ledger = ledger
         self.run_id = run_id
         self.owner = owner
+        self.failed = failed
+
+    def _check(self) -> None:
+        why = self.failed() if self.failed is not None else None
+        if why:
+            raise LeaseLost(f"run {self.run_id} stopped: {why}; resume it with `chelonia learn --resume {self.run_id}`")
 
     def rollout(self, rec: RolloutRecord) -> None:
+        self._check()
         self.ledger.add_rollout(
             self.run_id,
             rec.k,
@@ -76,6 +87,7 @@ class LedgerLog:
         )
 
     def iteration(self, rec: IterationRecord) -> None:
+        self._check()
         self.ledger.add_iteration(
             self.run_id,
             rec.k,
@@ -309,9 +321,9 @@ def execute_run(
             halt.append(lambda: _torque_off(env))
             try:
                 spec = RunSpec(row["algo"], dict(row["config"]), row["iterations"], row["rollouts"], row["seed"])
-                Runner(
-                    spec, env, LedgerLog(ledger, run_id, own.owner), policy_for(env, dict(row["config"])), on_iteration
-                ).run()
+                beat = own.heartbeat
+                log = LedgerLog(ledger, run_id, own.owner, failed=lambda: beat.failed if beat is not None else None)
+                Runner(spec, env, log, policy_for(env, dict(row["config"])), on_iteration).run()
                 own.finished(run_id)
             except KeyboardInterrupt:
                 failed = own.heartbeat.failed if own.heartbeat is not None else None
