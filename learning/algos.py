@@ -4,7 +4,6 @@ given on the command line or in a TOML file).
 A run's config is one flat dict: the policy's options (T, J, basis) and the learner's fields
 (learning.groups.GroupsConfig, learning.baselines.PowerConfig, CmaConfig, RandomConfig). Every
 value is checked against its field's type and range; a ValueError names the option."""
-
 from __future__ import annotations
 
 import dataclasses
@@ -54,9 +53,7 @@ def _check_type(key: str, value: Any, kind: Any) -> Any:
     try:
         return tuple(tuple(_check_type(key, j, int) for j in g) for g in value)
     except (TypeError, ValueError):
-        raise ValueError(
-            f"{key} = {value!r}: must be a list of lists of joint indices, e.g. [[0, 1], [2, 3]]"
-        ) from None
+        raise ValueError(f"{key} = {value!r}: must be a list of lists of joint indices, e.g. [[0, 1], [2, 3]]") from None
 
 
 def _fields(name: str) -> dict[str, Any]:
@@ -147,13 +144,8 @@ def load_config_file(path: Path, name: str) -> dict[str, Any]:
     return {**top, **data.get(name, {})}
 
 
-def make_algorithm(
-    name: str,
-    policy: PeriodicPolicy,
-    rng: np.random.Generator,
-    config: dict[str, Any] | None = None,
-    mean0: np.ndarray | None = None,
-):
+def make_algorithm(name: str, policy: PeriodicPolicy, rng: np.random.Generator,
+                   config: dict[str, Any] | None = None, mean0: np.ndarray | None = None):
     """A learner with ask(rng) / tell(theta, rewards, valid) / mean() / state() / load_state()."""
     cfg = config_of(name, config)
     if name == "groups":

@@ -19,7 +19,7 @@ from optuna.distributions import IntDistribution
 from chelonia.jobs import codesign
 from chelonia.store import studies
 from chelonia.errors import CheckError
-from chelonia.store.ledger import Ledger
+from chelonia.store.ledger import SCHEMA, Ledger
 from chelonia.jobs.secondaries import pareto_front
 from chelonia.store.studies import Candidate
 from tests.conftest import ROOT, run_cli
@@ -356,7 +356,7 @@ def test_a_schema_4_ledger_reads_its_candidates_and_migrates(start):
     assert (c.reason, c.secondary) == ("cut", {})
     with Ledger(home) as led:  # opened to write: the column is added, the old row reads as before
         (c,) = studies.candidates(led, "cd-old")
-        assert led.db.execute("SELECT value FROM meta WHERE key='schema'").fetchone()[0] == "5"
+        assert led.db.execute("SELECT value FROM meta WHERE key='schema'").fetchone()[0] == str(SCHEMA)
     assert (c.reason, c.secondary) == ("cut", {})
 
 

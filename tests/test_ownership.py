@@ -197,3 +197,28 @@ def test_a_robot_run_whose_heartbeat_fails_turns_the_torque_off_and_stops(design
     assert hooks and not any(hooks[0].values())  # the torque was off before anything else happened
     with Ledger(home) as led:
         assert status_of(led.run(rid)) == "interrupted" and led.lease(rid) is None
+
+
+def test_a_failed_heartbeat_stops_the_run_at_its_next_commit_when_sigint_is_ignored(with_design, monkeypatch):
+    from chelonia.jobs.loop import execute_run
+    from chelonia.store.ledger import LeaseLost
+
+    home, tag = with_design
+    with Ledger(home) as led:
+        (rid,) = create_runs(led, tag, "sim:poppy", "groups", 0, 1, 40, 8)
+
+    def broken(self, run_ids, owner):
+        raise sqlite3.OperationalError("disk I/O error")
+
+    monkeypatch.setattr(Ledger, "heartbeat", broken)
+    monkeypatch.setattr(owner_mod, "HEARTBEAT_S", 0.01)
+    monkeypatch.setattr(owner_mod, "FAIL_S", 0.05)
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)  # as under nohup: the main thread cannot be interrupted
+    try:
+        with pytest.raises(LeaseLost, match="could not be renewed"):
+            execute_run(home, rid)
+    finally:
+        signal.signal(signal.SIGINT, before)
+    with Ledger(home) as led:
+        assert status_of(led.run(rid)) == "interrupted" and led.lease(rid) is None
+        assert len(led.rollouts(rid)) < 40 * 9  # stopped, not run to the end

@@ -27,6 +27,9 @@ def checked_home(option: str | Path | None = None, init: bool = False) -> Path:
     """The home folder, if it exists or its parent folder does (or `init`); UserError naming the field,
     the value and why otherwise. Creates nothing."""
     home = resolve_home(option)
+    blocker = next((p for p in home.parents if p.exists() and not p.is_dir()), None)
+    if blocker is not None:
+        raise UserError(f"{home_field(option)} {home}: cannot write there ({blocker} is a file, not a folder)")
     if not init and not home.exists() and not home.parent.is_dir():
         raise UserError(
             f"{home_field(option)} {home}: its parent folder {home.parent} does not exist; check the path, or "
