@@ -123,15 +123,23 @@ def parse_sets(items: list[str]) -> dict[str, Any]:
     return out
 
 
+MAX_CONFIG_BYTES = 2**20  # a learner options file is a few lines
+
+
 def load_config_file(path: Path, name: str) -> dict[str, Any]:
     """Options from a TOML file: top-level keys, and those of a table named after the algorithm
     (e.g. [groups]) over them; tables for the other algorithms are ignored."""
     try:
+        size = Path(path).stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise ValueError(f"{size} bytes; a learner options file is at most {MAX_CONFIG_BYTES // 2**10} KiB")
         data = tomllib.loads(Path(path).read_text())
     except OSError as e:
         raise ValueError(f"cannot read it ({e.strerror})") from None
-    except tomllib.TOMLDecodeError as e:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ValueError(f"not valid TOML ({e})") from None
+    except RecursionError:
+        raise ValueError("not valid TOML (nested too deeply)") from None
     top = {k: v for k, v in data.items() if not (isinstance(v, dict) and k in ALGORITHMS)}
     return {**top, **data.get(name, {})}
 

@@ -116,7 +116,7 @@ def test_the_heartbeat_keeps_a_lease_fresh(tmp_path):
     led.add_run("r", "t", "sim:poppy", "groups", {}, 0, 1, 2)
     led.claim("r", "A")
     first = led.lease("r")["heartbeat"]
-    with Heartbeat(tmp_path, "A", ["r"], every_s=0.05) as beat:
+    with Heartbeat(tmp_path, "A", ["r"], every_s=0.05, interrupt=False) as beat:
         assert wait_for(lambda: led.lease("r")["heartbeat"] > first, timeout=10, every=0.02)
         led.db.execute("UPDATE leases SET owner='B'")
         assert wait_for(lambda: "r" in beat.lost, timeout=10, every=0.02)
@@ -140,7 +140,9 @@ def test_two_resumes_at_once_run_the_run_once(with_design):
     codes = sorted(p.returncode for p in procs)
     assert codes == [0, 2], outs
     refused = next(err for p, (_, err) in zip(procs, outs) if p.returncode == 2)
-    assert len(refused.strip().splitlines()) == 1 and f"run {rid} is running in process" in refused
+    # refused while the other holds it: about to execute it (queued there) or executing it
+    assert len(refused.strip().splitlines()) == 1, refused
+    assert f"run {rid} is running in process" in refused or f"run {rid} is queued in process" in refused
     assert count(home, "SELECT COUNT(*) FROM iterations WHERE run=?", rid) == 8
     assert count(home, "SELECT COUNT(*) FROM rollouts WHERE run=?", rid) == 8 * 21
 
@@ -311,7 +313,7 @@ def test_a_home_that_cannot_be_written_is_read_without_writing(with_design, monk
     run_cli("learn", tag, *FAST, home=home, check=True)
     before = {p.name: p.read_bytes() for p in home.iterdir() if p.is_file()}
 
-    def unwritable(option=None):
+    def unwritable(option=None, init=True):
         raise UserError(f"--home {option}: cannot write there (Read-only file system)")
 
     connect = sqlite3.connect
@@ -412,10 +414,15 @@ def test_markup_in_user_text_is_printed_as_is(with_design):
 def test_design_show_does_not_claim_checks_it_cannot_see(with_design):
     home, tag = with_design
     code, out, _ = run_here("design", "show", tag, "--json", home=home)
-    (Path(json.loads(out)["folder"]) / "design.json").unlink()
+    meta = Path(json.loads(out)["folder"]) / "design.json"
+    meta.write_text("{damaged")
     code, out, _ = run_here("design", "show", tag, home=home)
     assert code == 0 and "checks: unknown" in out and "all passed" not in out
     assert json.loads(run_here("design", "show", tag, "--json", home=home)[1])["checks"] is None
+    meta.unlink()  # missing: named as missing, one line
+    code, out, err = run_here("design", "show", tag, home=home)
+    assert code == 2 and err.strip().splitlines() == [f"error: design {tag}: {meta} is missing (deleted, or not "
+                                                      f"copied with the home); restore it from a copy of the home"]
 
 
 def test_refused_numbers_are_one_line_and_record_nothing(with_design):
