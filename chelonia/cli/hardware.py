@@ -108,6 +108,7 @@ def hardware_scan(
     json_out: bool = JSON,
 ) -> None:
     """Which servo ids answer on the bus, at which baud rate: for a robot whose ids or rate are not known.
+
     Moves nothing and writes nothing. Exit 1 if no servo answers."""
     from hardware.profiles import profile as servo_profile
     from hardware.robot import RobotUnavailable, require_extra
