@@ -37,6 +37,7 @@ from chelonia.errors import UserError
 SCHEMA = 6
 DB_NAME = "chelonia.sqlite"
 WRITER_SUFFIX = ".writer"  # chelonia.sqlite.writer: the flock of the one writer, and who holds it
+RECORD_BYTES = 2048  # the holder's record in that file: pid, host, command (cut short), since
 LEASE_S = 30.0  # a lease from another host whose heartbeat is older than this is stale and may be taken over
 OPEN_RETRY_S = 30.0  # how long a busy SQLite lock (a writer that is not chelonia) is retried
 WAIT_NOTICE_S = 2.0  # a writer waiting this long for another says whom it waits for
@@ -166,16 +167,16 @@ class WriterLock:
         self.path = Path(path)
         self.fd: int | None = None
         self.depth = 0
+        self.who: tuple[int, str] | None = None
 
     def __enter__(self) -> "WriterLock":
         if self.depth == 0:
             if self.fd is None:
                 self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
             self._acquire(self.fd)
-            holder = {"pid": os.getpid(), "host": socket.gethostname(), "command": this_command(), "since": time.time()}
-            data = (json.dumps(holder) + "\n").encode()
-            os.ftruncate(self.fd, 0)
-            os.pwrite(self.fd, data, 0)
+            # one fixed-size record written in place: the file never changes size (no metadata to journal)
+            record = f'{self._who()[:-1]}, "since": {time.time():.3f}}}'.encode()
+            os.pwrite(self.fd, record.ljust(RECORD_BYTES)[: RECORD_BYTES - 1] + b"\n", 0)
         self.depth += 1
         return self
 
@@ -189,6 +190,12 @@ class WriterLock:
             os.close(self.fd)
             self.fd = None
             self.depth = 0
+
+    def _who(self) -> str:
+        if self.who is None or self.who[0] != os.getpid():  # a forked process is another writer
+            holder = {"pid": os.getpid(), "host": socket.gethostname(), "command": this_command()}
+            self.who = (os.getpid(), json.dumps(holder))
+        return self.who[1]
 
     def _acquire(self, fd: int) -> None:
         t0 = time.monotonic()
@@ -210,7 +217,7 @@ class WriterLock:
     def holder(self) -> dict[str, Any] | None:
         """Who holds (or last held) the lock, as it wrote itself down."""
         try:
-            return json.loads(self.path.read_text() or "null")
+            return json.loads(self.path.read_text().strip() or "null")
         except (OSError, ValueError):
             return None
 
