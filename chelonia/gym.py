@@ -94,10 +94,10 @@ def load(design: CrawlerDesign | str | Path | None, home: str | Path | None = No
     from chelonia.store.home import readable_home
     from chelonia.store.ledger import Ledger
 
-    root, writable = readable_home(home)
+    root = readable_home(home)
     if not (root / "chelonia.sqlite").exists():
         raise UserError(f"design {design!r}: no such file, and no ledger in {root} to look the tag up in")
-    with Ledger(root, read_only=not writable) as led:
+    with Ledger(root, read_only=True) as led:  # only read: an older ledger is read as it is
         return load_design(led, str(design))
 
 
