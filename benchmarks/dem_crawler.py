@@ -291,7 +291,7 @@ def results_file(mode: str) -> Path:
 
 
 def gaits_file(mode: str) -> Path:
-    return (STORED if mode == "full" else OUT) / "dem-crawler-gaits.json"
+    return results_file(mode).with_name("dem-crawler-gaits.json")
 
 
 def run(quick: bool = False, workers: int | None = None) -> dict:

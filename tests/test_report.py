@@ -132,13 +132,19 @@ def _figures(monkeypatch):
     return figs
 
 
-def test_one_colour_per_design_in_every_plot(demo, monkeypatch):
+def _demo_figures(demo, monkeypatch):
+    """The demo's comparison and the figures its curves, transfer, gait and exploration plots draw."""
     home, res, _ = demo
     with Ledger(home) as ledger:
         c = resolve(ledger, list(res["tags"].values()))
     figs = _figures(monkeypatch)
     for plot in (plots.plot_curves, plots.plot_transfer, plots.plot_gait, plots.plot_exploration):
         plot(c)
+    return c, figs
+
+
+def test_one_colour_per_design_in_every_plot(demo, monkeypatch):
+    c, figs = _demo_figures(demo, monkeypatch)
     colour = {plots.name_of(d): plots.colours(c)[t] for t, d in c.designs.items()}
     checked = 0
     for fig in figs:
@@ -303,12 +309,7 @@ def test_fewer_than_four_sessions_are_thin_lines_and_four_a_band(monkeypatch):
 
 
 def test_legends_sit_outside_the_panels(demo, monkeypatch):
-    home, res, _ = demo
-    with Ledger(home) as ledger:
-        c = resolve(ledger, list(res["tags"].values()))
-    figs = _figures(monkeypatch)
-    for plot in (plots.plot_curves, plots.plot_transfer, plots.plot_gait, plots.plot_exploration):
-        plot(c)
+    _, figs = _demo_figures(demo, monkeypatch)
     for fig in figs:
         assert all(ax.get_legend() is None for ax in fig.axes) and len(fig.legends) == 1
         labels = [t.get_text() for t in fig.legends[0].get_texts()]

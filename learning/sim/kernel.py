@@ -1564,10 +1564,11 @@ def settle(h, q, a, m, nu, att, par, parh, geo, fin_loc, fin_area, fin_size, fin
                                            surf_field, False, committed, stirred_at, 0, el, scratch)
         unknowns(nu, dmax, pull, top_max, dq_pred, servo, par[P_BELLY_K], uh_last, att, parh, scale, scale_r, lo, hi,
                  cold)
-        spread = 0.0
+        top, bottom = -np.inf, np.inf
         for p in range(bel.shape[0]):
-            for p2 in range(bel.shape[0]):
-                spread = max(spread, bel[p, B_SURF] - bel[p2, B_SURF])
+            top = max(top, bel[p, B_SURF])
+            bottom = min(bottom, bel[p, B_SURF])
+        spread = top - bottom
         if spread <= 0.0:  # a flat ground: the body rests where it was placed
             break
         if spread > scale[3]:
