@@ -3,7 +3,8 @@ the very same joint paths.
 
     python benchmarks/run.py dem-crawler --quick   # every experiment, coarse grains, one gait cycle (< 15 min)
     python benchmarks/run.py dem-crawler           # the full run (hours; resumable)
-    python -m benchmarks.dem_crawler [--quick] [--workers N] [--table]   # the same; --table rebuilds the tables only
+    python -m benchmarks.dem_crawler [--quick] [--workers N] [--retry-failed] [--table]
+        # the same; --retry-failed reruns the stored failures too; --table rebuilds the tables only
 
 Experiments, poppy first, then desert sand in the full run: fins A-D as designed and depth-matched
 (each fin's mount lowered by the stroke experiment's surface offset, so its deepest point reaches as
@@ -136,20 +137,24 @@ def gait_paths(cfg: Config, gaits_file: Path) -> dict:
 def bed_box(cfg: Config, bodies: list[tuple[BodyMesh, np.ndarray]], travel: float, behind: float = 0.03) -> Box:
     """A container for every body and path: the hull's footprint and every fin point below the belly
     over the path, `travel` m of advance ahead and `behind` m of retreat, `margin` around and below
-    the deepest fin."""
+    the deepest fin; the domain's room beyond the walls holds every fin point above the grains too
+    (a lifted fin swings out over the walls), with `margin` to spare."""
     lo, hi, deepest = np.array([np.inf, np.inf]), np.array([-np.inf, -np.inf]), 0.0
+    reach_lo, reach_hi = lo.copy(), hi.copy()
     for body, cmd in bodies:
         lo, hi = np.minimum(lo, body.hull[..., :2].reshape(-1, 2).min(0)), np.maximum(hi, body.hull[..., :2].reshape(-1, 2).max(0))
         for q in cmd:
             for side, (qf, qb) in (("left", (q[0], q[2])), ("right", (q[1], q[3]))):
                 A, b = body.fin_pose(qf, qb, side)
                 p = body.fin_outline @ A.T + b
+                reach_lo, reach_hi = np.minimum(reach_lo, p[:, :2].min(0)), np.maximum(reach_hi, p[:, :2].max(0))
                 wet = p[p[:, 2] < 0.0]
                 if len(wet):
                     lo, hi = np.minimum(lo, wet[:, :2].min(0)), np.maximum(hi, wet[:, :2].max(0))
                     deepest = min(deepest, float(wet[:, 2].min()))
     m = cfg.margin
-    return Box(lo[0] - m - behind, hi[0] + travel + m, lo[1] - m, hi[1] + m, -deepest + m)
+    room = max(0.0, float(np.max(np.concatenate([lo - reach_lo, reach_hi - hi])))) + m
+    return Box(lo[0] - m - behind, hi[0] + travel + m, lo[1] - m, hi[1] + m, -deepest + m, room)
 
 
 def medium_box(cfg: Config, med: str, gaits: dict) -> Box:
@@ -294,7 +299,7 @@ def gaits_file(mode: str) -> Path:
     return results_file(mode).with_name("dem-crawler-gaits.json")
 
 
-def run(quick: bool = False, workers: int | None = None) -> dict:
+def run(quick: bool = False, workers: int | None = None, retry_failed: bool = False) -> dict:
     cfg = QUICK if quick else FULL
     mode = "quick" if quick else "full"
     path = results_file(mode)
@@ -302,7 +307,8 @@ def run(quick: bool = False, workers: int | None = None) -> dict:
     t0 = time.perf_counter()
     gaits = gait_paths(cfg, gaits_file(mode))
     done = json.loads(path.read_text()) if path.exists() else {}
-    todo = [e for e in experiments(cfg) if key(e) not in done]
+    todo = [e for e in experiments(cfg) if key(e) not in done or (retry_failed and "failed" in done[key(e)])]
+    todo.sort(key=lambda e: key(e) not in done)  # a retried failure first (stable: otherwise in order)
     print(f"dem-crawler: {len(todo)} of {len(experiments(cfg))} experiments to run", file=sys.stderr, flush=True)
     lock = threading.Lock()
 
@@ -516,14 +522,14 @@ def main(argv: list[str]) -> None:
         if not text.isdigit() or not 1 <= int(text) <= 8:
             refuse(f"--workers = {text!r}: must be an integer in [1, 8]")
         workers = int(text)
-    check_options(argv, ("--quick", "--workers", "--table"))
+    check_options(argv, ("--quick", "--workers", "--retry-failed", "--table"))
     mode = "quick" if quick else "full"
     if "--table" in argv:  # the tables again from what is stored, under the last run's wall time
         stored = json.loads((HERE / "results.json").read_text()).get(
             "dem-crawler-quick" if quick else "dem-crawler", {}) if (HERE / "results.json").exists() else {}
         result = report(mode, float(stored.get("wall_s", 0.0)))
     else:
-        result = run(quick, workers)
+        result = run(quick, workers, "--retry-failed" in argv)
     print(publish(result))
 
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from learning.dem import deck
 from learning.dem.body_deck import Segment, play
 from learning.dem.body_mesh import BodyMesh, ground_stiffness
 from learning.dem.pose import Balance, Pose, level, relative, screw, solve, step, weight_wrench, wrench
@@ -162,6 +163,7 @@ def crawl(ws: Workspace, bed: Bed, body: BodyMesh, q: np.ndarray, setup: CrawlSe
 
         def run(u):
             meshes, segments, sample, end, bounds = stretch_plan(body, pose, qa, qb, u, setup, current.dt, near_z)
+            _check_in_domain(meshes, end, current, phase, index)
             loads = play(ws, current, meshes, segments, sample, f"{name}-{len(out.stretches):03d}-{len(runs)}",
                          expected_end=end)
             runs.append(loads.seconds)
@@ -209,6 +211,22 @@ def _check_on_bed(body: BodyMesh, pose: Pose, box, phase: str, index: int) -> No
     if xy[:, 0].min() < box.x0 or xy[:, 0].max() > box.x1 or xy[:, 1].min() < box.y0 or xy[:, 1].max() > box.y1:
         raise DemError(f"the body left the bed in the {phase} at step {index} (frame at x = {100 * pose.o[0]:.1f}, "
                        f"y = {100 * pose.o[1]:.1f} cm)")
+
+
+def _check_in_domain(start: dict, end: dict, bed: Bed, phase: str, index: int) -> None:
+    """DemError naming the mesh when a stretch would take it through the container's floor or out of
+    the simulation domain (LIGGGHTS would stop with "mesh elements have been lost")."""
+    lo = deck.domain(bed.box, bed.scale)
+    for name in start:
+        p = np.concatenate([start[name].reshape(-1, 3), end[name].reshape(-1, 3)])
+        if p[:, 2].min() < 0.0:
+            raise DemError(f"{name} would reach {100 * p[:, 2].min():.1f} cm below the container's floor in the "
+                           f"{phase} at step {index} (the bed is too shallow for this pose)")
+        out = [(ax, v) for ax, v in (("x", p[:, 0].min() - lo[0]), ("x", lo[1] - p[:, 0].max()),
+                                     ("y", p[:, 1].min() - lo[2]), ("y", lo[3] - p[:, 1].max())) if v < 0]
+        if out:
+            raise DemError(f"{name} would leave the simulation domain along {out[0][0]} by {-100 * out[0][1]:.1f} cm "
+                           f"in the {phase} at step {index}")
 
 
 def _grain_top(bed: Bed, body: BodyMesh) -> float:

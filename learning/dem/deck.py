@@ -20,21 +20,23 @@ SEEDS = (15485863, 15485867, 32452843, 32452867, 49979687, 49979693, 67867967, 6
 
 @dataclass(frozen=True)
 class Box:
-    """The container's inside (m): x0..x1, y0..y1, floor at z = 0, grains poured to about `fill` high."""
+    """The container's inside (m): x0..x1, y0..y1, floor at z = 0, grains poured to about `fill` high;
+    `room` (m) more of the simulation domain beyond each side wall, for a mesh that swings out over it."""
 
     x0: float
     x1: float
     y0: float
     y1: float
     fill: float
+    room: float = 0.0
 
     @property
     def area(self) -> float:
         return (self.x1 - self.x0) * (self.y1 - self.y0)
 
     def __post_init__(self) -> None:
-        if not (self.x1 > self.x0 and self.y1 > self.y0 and self.fill > 0):
-            raise ValueError(f"box {self}: needs x1 > x0, y1 > y0 and fill > 0")
+        if not (self.x1 > self.x0 and self.y1 > self.y0 and self.fill > 0 and self.room >= 0):
+            raise ValueError(f"box {self}: needs x1 > x0, y1 > y0, fill > 0 and room >= 0")
 
 
 def _materials(grains: Grains, youngs: float) -> list[str]:
@@ -72,9 +74,9 @@ def _header() -> list[str]:
 
 
 def domain(box: Box, scale: CoarseGraining) -> tuple[float, ...]:
-    """The simulation box around the container: two diameters of room beside the walls and a tall
-    headroom above the fill, so no grain or mesh ever leaves it."""
-    pad = 2e-3 * scale.diameter_mm
+    """The simulation box around the container: two diameters and the box's `room` beside the walls
+    and a tall headroom above the fill, so no grain or mesh ever leaves it."""
+    pad = 2e-3 * scale.diameter_mm + box.room
     return (box.x0 - pad, box.x1 + pad, box.y0 - pad, box.y1 + pad, -pad, 3.0 * box.fill + 0.05)
 
 
