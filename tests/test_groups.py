@@ -423,3 +423,37 @@ def test_the_consistent_inner_loop_stops_once_the_bound_settles():
     assert 1 < len(trace) < 500
     rel = [abs(b - a) / max(1.0, abs(b)) for a, b in zip(trace, trace[1:])]
     assert rel[-1] <= tol and all(r > tol for r in rel[:-1])  # it stops at the first settled pass, not later
+
+
+def test_the_drawn_latents_enter_as_their_weighted_sums_over_every_rollout_and_step():
+    rng = np.random.default_rng(27)
+    N, D, K, J, T = 5, 4, 3, PAPER.J, PAPER.T
+    A, rho, Z0 = rng.standard_normal((N, D, T)), rng.uniform(0.1, 1.0, (N, T)), rng.standard_normal((N, K, J))
+    X = F.Data.from_rollouts(A, rho, PAPER.phi, Z0)
+    c = rho / np.sum(PAPER.phi**2, axis=0)[None, :]
+    Szz, Saz, Spz = np.zeros((K, K)), np.zeros((D, K)), np.zeros((J, K))
+    for n in range(N):  # z0_nt = Z_n phi_t, each (rollout, step) pair weighted by c_nt
+        for t in range(T):
+            z = Z0[n] @ PAPER.phi[:, t]
+            Szz += c[n, t] * np.outer(z, z)
+            Saz += c[n, t] * np.outer(A[n, :, t], z)
+            Spz += c[n, t] * np.outer(PAPER.phi[:, t], z)
+    drawn = F.Latent.drawn(X)
+    for got, want in zip((drawn.Sz, drawn.Saz, drawn.Spz), (Szz, Saz, Spz)):
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12)
+    np.testing.assert_array_equal(drawn.Lam_inv, np.zeros((K, K)))  # no posterior variance at the drawn latents
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_tell_runs_its_inner_loop_to_the_stop_rule_of_its_mode(mode):
+    g = learner(mode=mode)
+    f = quadratic(PAPER, 28)
+    theta = g.ask(np.random.default_rng(28))
+    Z, r, P0, cfg = g._asked[1].copy(), f(theta), g.post.copy(), g.config
+    g.tell(theta, r)
+    if mode == "release":  # until M moves by less than 0.01 in total
+        _, trace = F.infer_joint(P0, g.data(theta, r, Z0=Z), cfg.priors(), g.layout, cfg.max_passes, 0.01)
+    else:  # until the bound changes by less than cfg.tol
+        _, trace = F.infer_offsets(P0, g.data(theta, r), cfg.priors(), g.layout, cfg.max_passes, cfg.tol)
+    assert 1 < len(trace) < cfg.max_passes  # the stop rule, not the pass limit, ends it
+    np.testing.assert_allclose(g.last_trace, trace, rtol=1e-10)
