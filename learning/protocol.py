@@ -18,7 +18,7 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-JOINTS = ("fin_left", "fin_right", "base_left", "base_right")  # the joint order everywhere (DESIGN.md)
+JOINTS = ("fin_left", "fin_right", "base_left", "base_right")  # the joint order everywhere (tests/test_kinematics.py)
 TrialReport = Callable[[int, "float | None", bool, dict], None]  # on_trial(h, reward or None, valid, info)
 
 

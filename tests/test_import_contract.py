@@ -1,6 +1,7 @@
-"""The import contract (DESIGN.md, Layout): the libraries import nothing of the application; inside chelonia each
-room imports only the rooms below it; no import circle anywhere. Read from the source (AST), so function-level
-imports, `if TYPE_CHECKING:` imports and `importlib.import_module("...")` calls count as much as module-level ones."""
+"""The import contract (README.md, Layout of the code): the libraries import nothing of the application; inside
+chelonia each room imports only the rooms below it; no import circle anywhere. Read from the source (AST), so
+function-level imports, `if TYPE_CHECKING:` imports and `importlib.import_module("...")` calls count as much as
+module-level ones."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("chelonia", "laminate", "fins", "hardware", "learning")
 LIBRARIES = ("laminate", "fins", "hardware", "learning")
-# what each library may import of the others (DESIGN.md: fins -> laminate; hardware -> learning for the protocol)
+# what each library may import of the others: fins -> laminate; hardware -> learning for the protocol
+# (learning/protocol.py)
 LIBRARY_USES = {"laminate": set(), "learning": set(), "fins": {"laminate"}, "hardware": {"learning"}}
 # chelonia from the top down: the faces (the package, `python -m chelonia`, the public names chelonia.design,
 # chelonia.api and chelonia.render, the Gymnasium environments chelonia.gym), the rooms, and the base every room
