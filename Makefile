@@ -26,7 +26,7 @@ run: $(VENV)/.installed
 	$(BIN)/chelonia $(ARGS)
 
 # formatted by ruff: the application and the tests written to it (the libraries follow once their branches land)
-FORMATTED := chelonia tests/test_import_contract.py tests/test_kinematics.py tests/test_env_protocol.py
+FORMATTED := chelonia tests/test_import_contract.py tests/test_kinematics.py tests/test_env_protocol.py tests/test_citations.py
 
 test: $(VENV)/.installed-test
 	$(BIN)/ruff check .
