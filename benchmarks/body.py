@@ -17,23 +17,37 @@ FINS = {"A": "caretta", "B": "rectangle", "C": "natator", "D": "ellipse"}
 
 
 def batch(env_name: str, body: str, q: np.ndarray) -> dict:
-    """Speed, validity, iterations, attitude and hold share of one batch of gaits q."""
+    """Validity, iterations, attitude and hold share of one batch of gaits q (its speed: `timed`)."""
     from learning.envs import make
 
     env = make(env_name, body=body)
-    env.rollout(q[:2], np.random.default_rng(0))  # compile and warm up
-    c0 = time.process_time()
     out = env.rollout(q, np.random.default_rng(0))
-    cpu = 1000.0 * (time.process_time() - c0) / len(q)
     res = env.last
     span = lambda a: np.degrees(a.max(axis=1) - a.min(axis=1))  # noqa: E731 - per rollout
-    return {"env": env_name, "body": body, "CPU ms/rollout": cpu, "valid": f"{int(out.valid.sum())}/{len(q)}",
+    return {"env": env_name, "body": body, "CPU ms/rollout": float("nan"), "valid": f"{int(out.valid.sum())}/{len(q)}",
             "Newton iters/sub-step": float(res.iterations.mean()),
             "p90 iters": float(np.percentile(res.iterations, 90)),
             "pitch range (deg, median)": float(np.median(span(res.pose[:, :, 4]))),
             "roll range (deg, median)": float(np.median(span(res.pose[:, :, 3]))),
             "hold share (median)": float(np.nanmedian(res.hold_share())),
             "_rewards": out.rewards, "_valid": out.valid}
+
+
+def timed(env_name: str, q: np.ndarray, repeats: int = 5) -> dict[str, float]:
+    """CPU ms per rollout of each body on the same gaits: the bodies taking turns, each its best of
+    `repeats` (a busy machine only ever slows a batch down)."""
+    from learning.envs import make
+
+    envs = {body: make(env_name, body=body) for body in BODIES}
+    for env in envs.values():
+        env.rollout(q[:2], np.random.default_rng(0))  # compile and warm up
+    best = dict.fromkeys(envs, np.inf)
+    for _ in range(repeats):
+        for body, env in envs.items():
+            c0 = time.process_time()
+            env.rollout(q, np.random.default_rng(0))
+            best[body] = min(best[body], 1000.0 * (time.process_time() - c0) / len(q))
+    return best
 
 
 def rank_agreement(poppy: dict, desert: dict) -> float:
@@ -133,6 +147,10 @@ def run(quick: bool = False) -> dict:
     gaits, seeds, iterations = (40, 2, 5) if quick else (200, 3, 10)
     q = trajectories(gaits, seed=7, scale=0.3)
     batches = {(env, body): batch(env, body, q) for env in ("sim:poppy", "sim:desert") for body in BODIES}
+    repeats = 3 if quick else 5
+    for env in ("sim:poppy", "sim:desert"):
+        for body, ms in timed(env, q, repeats).items():
+            batches[(env, body)]["CPU ms/rollout"] = ms
     speed = [{k: v for k, v in b.items() if not k.startswith("_")} for b in batches.values()]
     ratio = batches[("sim:poppy", "rigid6")]["CPU ms/rollout"] / batches[("sim:poppy", "planar")]["CPU ms/rollout"]
     agree = [{"body": body, "Spearman rho, invalid ranked last":
@@ -141,7 +159,7 @@ def run(quick: bool = False) -> dict:
     ranks = [{k: v for k, v in r.items() if not k.startswith("_")} for r in ranks]
     md = ("### The body in the ground\n\n"
           f"{gaits} random gaits (joint amplitudes sd 0.3 rad, one draw), both bodies side by side in one run; CPU ms "
-          "per rollout over every thread; 'valid': rollouts whose every sub-step found its balance; pitch and "
+          f"per rollout over every thread, the bodies taking turns, each its best of {repeats} batches; 'valid': rollouts whose every sub-step found its balance; pitch and "
           "roll: the median over rollouts of each rollout's range; 'hold share': the share of stroke time (a "
           "fin pushing the body forward by > 1 % of its weight) in which the stroking fin's immersed area moves "
           "through the grains less than half as far as its stroke.\n\n" + table(speed)

@@ -41,7 +41,7 @@ from learning.dem.simulation import Workspace, pour
 from learning.envs import make
 from learning.protocol import command_path
 from learning.runner import MemoryLog, Runner, RunSpec, policy_of
-from learning.sim.crawler import Crawler, SimConfig
+from learning.sim.crawler import VERSIONS, Crawler, SimConfig
 from learning.sim.media import medium as sim_medium
 from learning.sim.morphology import Morphology
 
@@ -169,7 +169,7 @@ def medium_box(cfg: Config, med: str, gaits: dict) -> Box:
                 cmd = commands(m, q, cfg.cycles)
                 bodies.append((body_mesh(m, 2.5 * d), cmd))
                 sim = simulator_side({"fin": letter, "depth": "matched" if matched else "designed", "medium": med,
-                                      "q": cmd.tolist()})
+                                      "q": cmd.tolist()}, body="planar")  # the box every pour of the run has had
                 travel = max(travel, 1.3 * sim["dx per cycle cm"] * cfg.cycles / 100.0)
     return bed_box(cfg, bodies, travel)
 
@@ -269,8 +269,8 @@ def _pose(c) -> Pose:
 
 def simulator_side(result: dict, **options) -> dict:
     """The simulator's measures on the DEM experiment's joint commands: learning.sim.crawler.Crawler
-    with SimConfig(**options) on the simulator's medium of the same name (the planar body, or the
-    six-degree-of-freedom one with body="rigid6"). The commands are fed as targets of one control step each."""
+    with SimConfig(**options) on the simulator's medium of the same name (the six-degree-of-freedom body,
+    or the planar one with body="planar"). The commands are fed as targets of one control step each."""
     m = design_of(result["fin"], result["depth"] == "matched")
     cmd = np.asarray(result["q"])
     sim = Crawler(m, sim_medium(result["medium"]), SimConfig(**options))
@@ -343,10 +343,11 @@ def run(quick: bool = False, workers: int | None = None, retry_failed: bool = Fa
     return report(mode, time.perf_counter() - t0)
 
 
-# column -> SimConfig options. "simulator": the joints follow their commands, as the DEM's do (the same paths);
-# "sim+servo": the simulator as it learns (servos that lag under load). The six-degree-of-freedom body is one
-# more entry, e.g. "sim rigid6": {"servo": False, "body": "rigid6"}
-SIM_COLUMNS = {"simulator": {"servo": False}, "sim+servo": {}, "sim rigid6": {"servo": False, "body": "rigid6"}}
+# column -> SimConfig options. "simulator": the planar body (model 2) whose joints follow their commands, as the
+# DEM's do (the same paths); "sim+servo": the planar body with its servos (they lag under load); "sim rigid6": the
+# six-degree-of-freedom body (the simulator's default) on the same paths
+SIM_COLUMNS = {"simulator": {"servo": False, "body": "planar"}, "sim+servo": {"body": "planar"},
+               "sim rigid6": {"servo": False, "body": "rigid6"}}
 
 
 def rows(mode: str, columns: dict | None = None) -> list[dict]:
@@ -466,9 +467,10 @@ def report(mode: str, wall_s: float) -> dict:
     when = f"{wall_s:.0f} s this run" if wall_s > 0 else "a run in progress, tables from what it has stored"
     parts = [f"### {title} ({len(table_rows)} of {total} experiments, {when})\n",
              "The whole robot free in a LIGGGHTS bed (learning.dem.crawler: staggered quasi-static coupling, six "
-             "balances about the centre of mass per stretch) beside the simulator (learning.sim.crawler, today's planar "
-             "body; \"simulator\": joints that follow their commands as the DEM's do, \"sim+servo\": its default "
-             "servos) on the very same joint commands. Grains "
+             "balances about the centre of mass per stretch) beside the simulator (learning.sim.crawler: "
+             "\"simulator\": the planar body of model 2 with joints that follow their commands as the DEM's do, "
+             "\"sim+servo\": the same with its servos, \"sim rigid6\": the six-degree-of-freedom body of model "
+             f"{VERSIONS['rigid6']}, the simulator's default) on the very same joint commands. Grains "
              f"{', '.join(f'{k} {v:g} mm' for k, v in cfg.diameter_mm.items())}; {cfg.cycles} gait cycle(s); fastest "
              f"point near the grains at {cfg.setup.speed:g} m/s; at most {cfg.setup.iterations} runs per stretch "
              f"(balanced: every row within {cfg.setup.tol:g} W). Hold: the share of power-stroke steps in which the "

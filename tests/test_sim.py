@@ -120,15 +120,17 @@ def test_mirror_symmetric_gait_gives_no_yaw_and_no_drift():
     assert abs(res.path[0, -1, 2]) > 1e-3
 
 
-def test_scaling_lengths_and_zeta_scales_the_displacement_exactly():
-    # rigid fins on ideal joints: the displacement is a pure length
+@pytest.mark.parametrize("body, rel", [("planar", 1e-9), ("rigid6", 1e-6)])
+def test_scaling_lengths_and_zeta_scales_the_displacement_exactly(body, rel):
+    # rigid fins on ideal joints: the displacement is a pure length (the rigid body's Newton path is
+    # not scale-free, so its balances agree to the solver's tolerance, not to the last bit)
     q = gait(np.pi)
-    base = sim(q, **RIGID).reward[0]
+    base = sim(q, body=body, **RIGID).reward[0]
     for s in (0.5, 2.0):
         med = medium("poppy")
         scaled = med.with_(zeta_factor=s**-3, grain_mm=med.grain_mm * s)
-        r = sim(q, scaled, M.scaled(s), **RIGID).reward[0]
-        assert r == pytest.approx(s * base, rel=1e-9)
+        r = sim(q, scaled, M.scaled(s), body=body, **RIGID).reward[0]
+        assert r == pytest.approx(s * base, rel=rel)
 
 
 def test_fin_shape_changes_the_reward():

@@ -166,7 +166,7 @@ def test_the_body_and_its_options_are_checked():
         make("sim:poppy", body="tank")
     with pytest.raises(ValueError, match=r"fin_force_scale = -1: must be a number in \[0.001, 1000\]"):
         make("sim:poppy", fin_force_scale=-1)
-    assert make("sim:poppy", body="rigid6").version == "4" and make("sim:poppy").version == "2"
+    assert make("sim:poppy", body="planar").version == "2" and make("sim:poppy").version == "5"
 
 
 def test_the_servo_draws_its_datasheet_currents_at_stall_and_at_no_load():

@@ -232,7 +232,7 @@ def test_the_design_s_mount_plate_bends_with_its_fin_in_the_rigid_body():
     q = gait(np.pi, fin_offset=-0.2)
     bent, held = laminate.simulate(q), rigid.simulate(q)
     assert np.abs(bent.deflection).max() > 2 * np.abs(held.deflection).max()
-    assert Crawler(M, medium("poppy")).fin.clamp_cm == pytest.approx(M.fin_clamp_mm / 10)  # model 2: rigid mount
+    assert Crawler(M, medium("poppy"), SimConfig(body="planar")).fin.clamp_cm == pytest.approx(M.fin_clamp_mm / 10)
     with pytest.raises(ValueError, match=r"mount = 'glued': must be one of laminate, rigid"):
         SimConfig(mount="glued")
 
@@ -250,21 +250,22 @@ def test_bending_stiffness_scales_with_thickness_cubed_and_adds_up_the_stack():
 
 
 def test_an_infinitely_stiff_fin_is_the_rigid_fin_and_a_soft_one_bends():
+    planar = SimConfig(body="planar")  # the fin clamped at its rivets
     q = gait(np.pi, fin_offset=-0.2)
     stiff = dataclasses.replace(M, fin_layers=tuple((t, e * 1e6, nu) for t, e, nu in M.fin_layers))
-    rigid = Crawler(M, medium("poppy"), SimConfig(compliance=False)).simulate(q)
-    hard = Crawler(stiff, medium("poppy")).simulate(q)
+    rigid = Crawler(M, medium("poppy"), SimConfig(body="planar", compliance=False)).simulate(q)
+    hard = Crawler(stiff, medium("poppy"), planar).simulate(q)
     assert hard.reward[0] == pytest.approx(rigid.reward[0], rel=1e-6)
     soft = dataclasses.replace(M, fin_layers=tuple((t, e * 1e-3, nu) for t, e, nu in M.fin_layers))
-    bent = Crawler(soft, medium("poppy")).simulate(q)
-    assert np.abs(bent.deflection).max() > 100 * np.abs(Crawler(M, medium("poppy")).simulate(q).deflection).max()
+    bent = Crawler(soft, medium("poppy"), planar).simulate(q)
+    assert np.abs(bent.deflection).max() > 100 * np.abs(Crawler(M, medium("poppy"), planar).simulate(q).deflection).max()
     assert bent.reward[0] != pytest.approx(rigid.reward[0], rel=1e-2)
 
 
 def test_a_fin_held_whole_by_its_mount_is_rigid_and_its_loads_finite():
     # a fin that ends inside the mount's clamp: nothing of it is free to bend
     held = dataclasses.replace(M, fin_clamp_mm=float(np.max(np.asarray(M.fin_mm)[:, 0])) + 1.0)
-    crawler = Crawler(held, medium("poppy"))
+    crawler = Crawler(held, medium("poppy"), SimConfig(body="planar"))  # clamped at its rivets
     assert crawler.fin.modes == 0
     res = crawler.simulate(gait(np.pi, fin_offset=-0.2))
     assert np.isfinite(res.torque).all() and np.isfinite(res.fin_force).all() and res.reward[0] != 0.0
@@ -353,15 +354,16 @@ def test_the_regulariser_is_a_grain_per_control_step():
 
 # calibration --------------------------------------------------------------------------------------
 def test_calibration_identifies_with_sinkage_and_drag_and_says_when_it_cannot():
+    planar = SimConfig(body="planar")  # on the planar body (model 2), whose identifiability this measures
     pol_q = _gaits(6)
     truth = medium("poppy", zeta_factor=1.4, belly_mu=0.42)
     rng = np.random.default_rng(7)
-    dist = Crawler(M, truth).simulate(pol_q).reward + rng.normal(0, 2.0, len(pol_q))  # a camera: 2 cm
-    gaits_only = calibrate(M, medium("poppy"), Measurements(q=pol_q, distance_cm=tuple(dist)))
+    dist = Crawler(M, truth, planar).simulate(pol_q).reward + rng.normal(0, 2.0, len(pol_q))  # a camera: 2 cm
+    gaits_only = calibrate(M, medium("poppy"), Measurements(q=pol_q, distance_cm=tuple(dist)), config=planar)
     full = calibrate(M, medium("poppy"), Measurements(
         sinkage_cm=static_sinkage(M, truth) + rng.normal(0, 0.005), sinkage_sd_cm=0.005,
         drag_depth_cm=(1.0, 2.0), drag_n=tuple(fin_drag(M, truth, d) + rng.normal(0, 0.05) for d in (1.0, 2.0)),
-        q=pol_q, distance_cm=tuple(dist)))
+        q=pol_q, distance_cm=tuple(dist)), config=planar)
     for p in ("zeta_factor", "belly_mu"):
         assert abs(full.params[p] - getattr(truth, p)) < 3 * full.sd[p] + 1e-9, p
         assert full.sd[p] < gaits_only.sd[p]

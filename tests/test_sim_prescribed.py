@@ -12,6 +12,8 @@ from learning.sim.morphology import default_morphology
 from learning.sim.prescribed import prescribed_stroke
 
 M = default_morphology()
+# the fins clamped rigid up to their rivets, as the planar body holds them (the rigid body's bending mount
+# plate is tested in test_sim_mechanics.py)
 POPPY = medium("poppy")
 
 
@@ -30,13 +32,13 @@ def sweep(windows: int = 40, fin=-0.5, base=(0.17, -0.17)):
 def depth_of(q) -> float:
     """The body height (cm) that puts the fins' lowest element 2 cm below the surface at q[0], by the
     DEM's own kinematics (an independent oracle of the kernel's)."""
-    c = Crawler(M, POPPY, SimConfig(servo=False))
+    c = Crawler(M, POPPY, SimConfig(body="planar", servo=False))
     pts = np.column_stack([c.fin_pts / 100.0, np.zeros(len(c.fin_pts))])
     return -(float(Limb.of(M).place(pts, q[0, 0], q[0, 2])[:, 2].min() * 100.0) + 2.0)
 
 
 def run(morphology, compliance=True, windows=40, medium_=POPPY):
-    c = Crawler(morphology, medium_, SimConfig(servo=False, compliance=compliance))
+    c = Crawler(morphology, medium_, SimConfig(body="planar", servo=False, compliance=compliance))
     q, dt = sweep(windows)
     return prescribed_stroke(c, q, dt, depth_of(q))
 
@@ -45,7 +47,7 @@ def test_an_infinitely_stiff_fin_is_the_rigid_fin_along_a_path():
     rigid, stiff = run(M, compliance=False), run(with_modulus(1e6))
     assert np.abs(stiff.tip).max() < 1e-7 and np.abs(rigid.force[15:25, 0]).min() > 0.05
     q, dt = sweep()
-    above = prescribed_stroke(Crawler(with_modulus(1e-2), POPPY, SimConfig(servo=False)), q, dt, 1e3)
+    above = prescribed_stroke(Crawler(with_modulus(1e-2), POPPY, SimConfig(body="planar", servo=False)), q, dt, 1e3)
     assert np.all(above.force == 0.0) and np.all(above.tip == 0.0)  # out of the sand: nothing
     assert np.allclose(stiff.force, rigid.force, rtol=1e-6, atol=1e-9)
     assert rigid.amplitudes.shape[2] == 0 and np.all(rigid.tip == 0.0)
@@ -73,9 +75,9 @@ def test_the_bending_follows_the_pose_not_the_windows():
 
 
 def test_moving_ground_is_refused():
-    c = Crawler(M, medium("desert"), SimConfig(servo=False))  # heterogeneous, with memory
+    c = Crawler(M, medium("desert"), SimConfig(body="planar", servo=False))  # heterogeneous, with memory
     q, dt = sweep()
     with pytest.raises(ValueError, match="desert must be homogeneous"):
         prescribed_stroke(c, q, dt, -3.0)
     with pytest.raises(ValueError, match=r"\(S \+ 1, 4\)"):
-        prescribed_stroke(Crawler(M, POPPY, SimConfig(servo=False)), q, dt[:-1], -3.0)
+        prescribed_stroke(Crawler(M, POPPY, SimConfig(body="planar", servo=False)), q, dt[:-1], -3.0)

@@ -40,11 +40,11 @@ from learning.sim.media import Medium, sample_fields
 from learning.sim.morphology import JOINTS, Morphology
 from learning.protocol import command_path
 
-SIM_VERSION = "2"  # the default body's physics: a run records it, and results of different versions are not mixed
-BODIES = ("rigid6", "planar")  # rigid6: six degrees of freedom (model 4); planar: model 2's body
-VERSIONS = {"rigid6": "4", "planar": "2"}  # the model version each body gives (rigid6 settles since "4")
+BODIES = ("rigid6", "planar")  # rigid6: six degrees of freedom (model 5); planar: model 2's body
+VERSIONS = {"rigid6": "5", "planar": "2"}  # the model version each body gives (rigid6 settles since "4", "5": its line search)
 MOUNTS = ("laminate", "rigid")  # the fin's mount plate bends with it (laminate) or holds it rigid up to its rivets
 DEFAULT_MOUNT = {"rigid6": "laminate", "planar": "rigid"}  # each body's model as versioned
+SIM_VERSION = VERSIONS["rigid6"]  # the default body's physics: a run records it, and versions are not mixed
 
 
 def model_version(body: str, mount: str = "") -> str:
@@ -66,7 +66,7 @@ class SimConfig:
     hull_grid: tuple[int, int] = (4, 3)  # the rigid body's belly elements (depth linear over each, integrated exactly)
     apex_grid: tuple[int, int] = (2, 3)  # along the flap, across it
     rim_cm: float = 6.0  # the rigid body's rim is cut into elements at most this long (its edges are straight)
-    body: str = "planar"  # planar (model 2) | rigid6 (six degrees of freedom, model 4)
+    body: str = "rigid6"  # rigid6 (six degrees of freedom, model 5) | planar (model 2)
     fin_force_scale: float = 1.0  # a diagnostic: the medium's force on the fins alone times this
     mount: str = ""  # laminate | rigid ("": the body's own, DEFAULT_MOUNT)
     modes: int = 1  # bending modes per fin (0: rigid fins)

@@ -65,6 +65,10 @@ RELAX_ITERS = 400  # pseudo-time steps of the overdamped relaxation where Newton
 LM_ITERS = 200  # Levenberg-Marquardt iterations where Newton found no balance
 LOAD_STAGES = 4  # stages of the continuation in the fins' load
 MAX_STEP = 8.0  # a Newton step moves no unknown by more than this many units
+# the rigid body's height and tilt change every element's depth at once: a shorter step stays nearer
+# the balance's basin, and its line search interpolates the merit (Dennis & Schnabel, Numerical
+# Methods for Unconstrained Optimization and Nonlinear Equations, 1983, sec. 6.3.2) instead of halving
+MAX_STEP_RIGID = 2.4
 LIFT_SHARE = 0.3  # the rigid body's height in units of this share of the fins' largest motion in the sub-step
 N_STARTS = 4  # Newton's starts: the guess, the cold guess, the anchored one, the guess fallen level
 SETTLE_PASSES = 6  # balances with the joints held that bring the rigid body to rest before it moves
@@ -840,8 +844,10 @@ def _norm(r, nu):
 
 @njit(cache=True, error_model="numpy")
 def newton(x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, soften, iters, work, J, Jt, M, jf, dF):
-    """Damped Newton on the scaled unknowns x (nu,), in place, with the exact Jacobian at every trial
-    point; each unknown is clamped to [lo, hi] (scaled). Returns (max-norm of the residual, iterations).
+    """Damped Newton on the scaled unknowns x (nu,), in place, with the exact Jacobian at every point
+    it steps to; each unknown is clamped to [lo, hi] (scaled). A rejected trial is shortened by half
+    (the planar body) or to the minimum of the merit's quadratic along the step, within a quarter and
+    a half of it (the rigid body). Returns (max-norm of the residual, iterations).
     work (7, >= nu), J, Jt (nu, nu), M (nu, nu + 1), jf (3, 3), dF (3, DF_COLS) are scratch."""
     X, r, rt, step, f, cols = work[0], work[1], work[2], work[3], work[4], work[5]
     for j in range(nu):
@@ -850,6 +856,7 @@ def newton(x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, so
     n0 = _norm(r, nu)
     m0 = _merit(r, nu)
     tol = par[P_TOL]
+    rigid = par[P_BODY] > 0.5
     k = 0
     while k < iters and n0 > tol:
         k += 1
@@ -862,18 +869,26 @@ def newton(x, scale, lo, hi, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, so
         big = 0.0
         for i in range(nu):
             big = max(big, abs(step[i]))
-        t = min(1.0, MAX_STEP / big) if big > 0.0 else 1.0
+        t = min(1.0, (MAX_STEP_RIGID if rigid else MAX_STEP) / big) if big > 0.0 else 1.0
         improved = False
         m1 = m0
-        for _ in range(30):
+        for trial in range(30):  # the Jacobian only where the step is taken (mostly the first trial)
             for i in range(nu):
                 X[i] = min(max(x[i] + t * step[i], lo[i]), hi[i]) * scale[i]
-            residual(X, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, soften, True, rt, Jt, f, jf, dF, cols)
+            residual(X, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, soften, trial == 0, rt, Jt, f, jf, dF, cols)
             m1 = _merit(rt, nu)
             if m1 < m0:
                 improved = True
+                if trial > 0:
+                    residual(X, nu, m, el, ne, belly, cmd_err, a0, scale_r, par, soften, True, rt, Jt, f, jf, dF,
+                             cols)
                 break
-            t *= 0.5
+            if rigid:  # merit(t) ~ m0 - 2 m0 t + c t^2 through the rejected trial (a Newton step's slope)
+                t = min(max(m0 * t * t / (m1 - m0 + 2.0 * m0 * t), 0.25 * t), 0.5 * t)
+                if t < 1e-9:
+                    break
+            else:
+                t *= 0.5
         if not improved:
             break
         for i in range(nu):
