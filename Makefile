@@ -32,6 +32,8 @@ test: $(VENV)/.installed-test
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check $(FORMATTED)
 	$(BIN)/mypy
+	@echo "compiling the simulator's kernels once (numba caches them), before the test processes start"
+	$(BIN)/python -c "from learning.sim.crawler import compile_kernels; compile_kernels()"
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 bench: $(VENV)/.installed-test

@@ -45,7 +45,8 @@ def test_every_docs_file_and_references_section_named_exists():
         if line.startswith("#")
     }
     missing = []
-    for p in tracked():
+    me = Path(__file__).resolve()
+    for p in (p for p in tracked() if p.resolve() != me):
         text = p.read_text(errors="replace")
         for name in re.findall(r"\bdocs/[\w./-]*\w", text):
             if not (ROOT / name).exists():

@@ -150,8 +150,8 @@ def test_a_stalled_joint_stops_where_its_torque_balances_the_ground():
     # the fins pushed down into ground far stiffer than the servos: the joints lag their commands
     q = gait(np.pi, fin_offset=-0.3)
     stiff = medium("poppy", zeta_factor=40.0)
-    res = Crawler(M, stiff).simulate(q)
-    ideal = Crawler(M, stiff, SimConfig(servo=False)).simulate(q)
+    res = Crawler(M, stiff, SimConfig(body="planar")).simulate(q)  # the servos' law, on the cheaper body
+    ideal = Crawler(M, stiff, SimConfig(body="planar", servo=False)).simulate(q)
     assert np.abs(res.joints - ideal.joints).max() > 0.1  # the servos could not follow
     assert np.abs(ideal.torque).max() > M.servo.stall_torque  # a kinematic joint would need more than stall
     # where a servo could not follow (its error beyond its band), its torque is on its torque-speed line
