@@ -266,3 +266,13 @@ def test_the_morphology_is_refused_without_its_numbers():
         dataclasses.replace(M, step_s=0.0)
     with pytest.raises(ValueError, match="mass_kg"):
         dataclasses.replace(M, mass_kg=-1.0)
+
+
+def test_the_first_compile_is_announced_and_a_cached_load_is_not():
+    from learning.sim.crawler import COMPILE_NOTICE, compile_kernels
+
+    said: list[str] = []
+    compile_kernels(notice=said.append, after_s=60.0)  # from numba's cache: a fraction of a second
+    assert said == []
+    compile_kernels(notice=said.append, after_s=0.0)  # anything slower than after_s is announced, then timed
+    assert said[0] == COMPILE_NOTICE and said[1].startswith("compiled in ") and len(said) == 2

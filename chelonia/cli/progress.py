@@ -86,5 +86,15 @@ class RunProgress:
 
 
 def run_progress(home: Path, run_ids: list[str], json_out: bool, title: str = "learning") -> RunProgress | None:
-    """The display on a terminal; None for machines (--json) and pipes."""
-    return RunProgress(home, run_ids, title) if interactive(json_out) else None
+    """The display on a terminal; None for machines (--json) and pipes. On a terminal the simulator's
+    kernels are made ready first, and their first compile (minutes on a fresh install) is announced
+    rather than shown as a bar that does not move."""
+    if not interactive(json_out):
+        return None
+    with Ledger(home) as ledger:
+        simulated = any(str(ledger.run(rid)["env"]).startswith("sim:") for rid in run_ids)
+    if simulated:
+        from learning.sim.crawler import compile_kernels
+
+        compile_kernels(notice=lambda text: err_console.print(text, highlight=False, soft_wrap=True))
+    return RunProgress(home, run_ids, title)

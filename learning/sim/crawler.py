@@ -404,13 +404,39 @@ class Crawler:
                          substeps=cfg.substeps)
 
 
-def compile_kernels() -> None:
+COMPILE_NOTICE = ("compiling the simulator for this CPU, once (1-3 minutes on a 2-core machine; "
+                  "later runs load it in a second)")
+
+
+def compile_kernels(notice=None, after_s: float = 3.0) -> None:
     """Compile every simulator kernel once (or load it from numba's on-disk cache), so that worker
-    processes started afterwards load the compiled code instead of each compiling its own."""
+    processes started afterwards load the compiled code instead of each compiling its own.
+    notice(COMPILE_NOTICE) is called if this takes longer than after_s (loading from the cache takes
+    a fraction of a second), then notice(f"compiled in N s") when it is done."""
+    import threading
+    import time
+
     from learning.sim.media import medium
     from learning.sim.morphology import default_morphology
 
-    m = default_morphology()
-    q = np.tile(np.asarray(m.neutral_rad, dtype=float), (1, 2, 1))
-    for name in ("poppy", "desert"):  # desert: heterogeneous ground, every kernel
-        Crawler(m, medium(name)).simulate(q, np.random.default_rng(0))
+    said = threading.Event()
+
+    def announce() -> None:
+        said.set()
+        notice(COMPILE_NOTICE)
+
+    timer = threading.Timer(after_s, announce) if notice is not None else None
+    if timer is not None:
+        timer.daemon = True
+        timer.start()
+    t0 = time.monotonic()
+    try:
+        m = default_morphology()
+        q = np.tile(np.asarray(m.neutral_rad, dtype=float), (1, 2, 1))
+        for name in ("poppy", "desert"):  # desert: heterogeneous ground, every kernel
+            Crawler(m, medium(name)).simulate(q, np.random.default_rng(0))
+    finally:
+        if timer is not None:
+            timer.cancel()
+    if said.is_set():
+        notice(f"compiled in {time.monotonic() - t0:.0f} s")
