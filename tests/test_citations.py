@@ -8,8 +8,11 @@ import subprocess
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-# notes that were never part of the repository: a comment citing one sends the reader nowhere
-OUTSIDE = ("granular-rft.md", "groups.md", "laminate.md", "hardware.md", "mechanics.md", "DESIGN.md", "STYLE.md")
+# the stems of notes that were never part of the repository (Markdown files): a comment citing one sends
+# the reader nowhere
+OUTSIDE = tuple(
+    f"{stem}.md" for stem in ("granular-rft", "groups", "laminate", "hardware", "mechanics", "DESIGN", "STYLE")
+)
 
 
 def tracked() -> list[Path]:
